@@ -1,0 +1,401 @@
+"""The ``apprentice`` command: one verb per step of the flow, each a thin call into the library.
+
+Conventions every verb follows: ``--seed N``; ``--out PATH`` for what a verb writes; ``--demos
+DATASET`` for what it reads; an expert is a policy folder, ``random`` or ``scripted:NAME``;
+``--json PATH`` writes the printed figures as JSON. A user mistake prints one line and exits 2.
+"""
+
+from __future__ import annotations
+
+import sys
+import warnings
+from pathlib import Path
+from typing import Annotated, Any
+
+import typer
+from rich.console import Console
+
+from apprentice import __version__
+from apprentice.errors import UserError
+
+try:  # typer >= 0.22 carries its own copy of click
+    from typer._click import exceptions as click_exceptions
+except ImportError:  # pragma: no cover - older typer uses click itself
+    from click import exceptions as click_exceptions  # type: ignore[no-redef]
+
+console = Console()
+err_console = Console(stderr=True)
+
+FLOW = ("quickstart", "expert", "demos", "train", "eval", "report")
+"""Verbs in the order of the flow (expert -> demonstrations -> learner -> evaluation)."""
+
+
+class _FlowGroup(typer.core.TyperGroup):
+    """Lists verbs in the order of the flow rather than alphabetically."""
+
+    def list_commands(self, ctx: Any) -> list[str]:
+        names = super().list_commands(ctx)
+        return sorted(names, key=lambda n: (FLOW.index(n) if n in FLOW else len(FLOW), n))
+
+
+app = typer.Typer(
+    name="apprentice",
+    cls=_FlowGroup,
+    help="Learn policies, and the rewards behind them, from demonstrations.\n\n"
+    "The flow: record demonstrations from an expert (demos collect), check and inspect them "
+    "(demos check, demos info), learn from them, and evaluate policies (eval). "
+    "`apprentice quickstart` runs it all on CartPole-v1.",
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+)
+demos_app = typer.Typer(
+    help="Demonstration datasets: record, check, inspect, import, export.", no_args_is_help=True
+)
+
+Seed = Annotated[int, typer.Option(help="Seed of everything random.")]
+JsonOut = Annotated[
+    Path | None, typer.Option("--json", help="Also write the figures as JSON here.")
+]
+Quiet = Annotated[bool, typer.Option("--quiet", "-q", help="No progress bars.")]
+
+
+def _version(value: bool) -> None:
+    if value:
+        console.print(f"apprentice {__version__}")
+        raise typer.Exit()
+
+
+@app.callback()
+def _root(
+    version: Annotated[
+        bool, typer.Option("--version", callback=_version, is_eager=True, help="Print the version.")
+    ] = False,
+) -> None:
+    pass
+
+
+def _spaces(env_id: str) -> tuple[Any, Any]:
+    from apprentice.envs import make
+
+    env = make(env_id)
+    spaces = (env.observation_space, env.action_space)
+    env.close()
+    return spaces
+
+
+def _write_json(data: Any, path: Path | None) -> None:
+    if path is not None:
+        from apprentice.eval.report import write_json
+
+        write_json(data, path)
+        err_console.print(f"wrote {path}")
+
+
+@app.command("quickstart")
+def quickstart(
+    out: Annotated[
+        Path, typer.Option(help="Folder for the outputs (replaced on each run).")
+    ] = Path("quickstart-out"),
+    seed: Seed = 0,
+    json_out: JsonOut = None,
+    quiet: Quiet = False,
+) -> None:
+    """Run the whole flow on CartPole-v1 and print a table, one row per policy."""
+    from apprentice.eval.report import table
+    from apprentice.quickstart import QuickstartConfig, run_quickstart
+
+    config = QuickstartConfig(out=out, seed=seed)
+    console.print(
+        f"[bold]apprentice quickstart[/bold]: {config.n_demos} demonstrations of {config.expert} "
+        f"on {config.env_id}, each policy evaluated over {config.eval_episodes} episodes"
+    )
+    summary = run_quickstart(config, progress=not quiet)
+    demos = summary["demos"]
+    console.print(
+        f"demonstrations: {demos['episodes']} episodes, {demos['steps']} steps, mean return "
+        f"{demos['mean_return']:.1f}, saved to {demos['path']} ({demos['collect_s']:.2f} s)"
+    )
+    console.print(table(summary["rows"], title=f"quickstart on {config.env_id}"))
+    console.print(
+        f"results: {out / 'results.json'}   TensorBoard: tensorboard --logdir {out / 'runs'}"
+    )
+    _write_json(summary, json_out)
+
+
+@demos_app.command("collect")
+def demos_collect(
+    env: Annotated[str, typer.Argument(help="Gymnasium environment id, e.g. CartPole-v1.")],
+    expert: Annotated[str, typer.Option(help="Policy folder, `random` or `scripted:NAME`.")],
+    out: Annotated[str, typer.Option(help="Dataset folder, or a Minari id `name-v0`.")],
+    episodes: Annotated[int, typer.Option(min=1, help="Number of episodes to record.")] = 10,
+    n_envs: Annotated[
+        int, typer.Option("--envs", min=1, help="Environment copies stepped together.")
+    ] = 8,
+    seed: Seed = 0,
+    deterministic: Annotated[
+        bool, typer.Option(help="Expert takes its most likely action.")
+    ] = False,
+    infos: Annotated[bool, typer.Option(help="Keep every step's info dict.")] = False,
+    overwrite: Annotated[bool, typer.Option(help="Replace a dataset already at --out.")] = False,
+    json_out: JsonOut = None,
+    quiet: Quiet = False,
+) -> None:
+    """Record an expert's episodes as a demonstration dataset (Minari format)."""
+    from apprentice.data import Dataset, collect, save_dataset
+    from apprentice.data.dataset import _save_path
+    from apprentice.envs import make_vec
+    from apprentice.experts import resolve_expert
+
+    folder, _ = _save_path(out)
+    if folder.exists() and not overwrite:
+        raise UserError(f"{folder}: already exists; choose another --out, or pass --overwrite")
+    venv = make_vec(env, n_envs)
+    try:
+        policy = resolve_expert(
+            expert, venv.single_observation_space, venv.single_action_space, seed=seed
+        )
+        trajs = collect(
+            policy,
+            venv,
+            n_episodes=episodes,
+            seed=seed,
+            deterministic=deterministic,
+            record_infos=infos,
+            progress=not quiet,
+        )
+        dataset = Dataset.from_trajectories(
+            trajs,
+            env=venv,
+            env_id=env,
+            expert=expert,
+            algorithm=f"apprentice demos collect ({expert})",
+        )
+    finally:
+        venv.close()
+    path = save_dataset(dataset, out, overwrite=overwrite)
+    stats = dataset.return_stats() or {}
+    console.print(
+        f"saved {len(dataset)} episodes ({dataset.n_steps} steps, mean return "
+        f"{stats.get('mean', float('nan')):.2f}) to {path}"
+    )
+    _write_json(
+        {"path": str(path), "episodes": len(dataset), "steps": dataset.n_steps, "returns": stats},
+        json_out,
+    )
+
+
+@demos_app.command("check")
+def demos_check(
+    dataset: Annotated[str, typer.Argument(help="Dataset folder or Minari id.")],
+    json_out: JsonOut = None,
+) -> None:
+    """Report every problem in a dataset; exit 2 if there is any."""
+    from apprentice.data import check_dataset
+
+    problems = check_dataset(dataset)
+    _write_json([vars(p) for p in problems], json_out)
+    if not problems:
+        console.print(f"{dataset}: ok")
+        return
+    for problem in problems:
+        err_console.print(f"{dataset}: {problem}", highlight=False, markup=False)
+    err_console.print(f"{dataset}: {len(problems)} problem(s)")
+    raise typer.Exit(2)
+
+
+@demos_app.command("info")
+def demos_info(
+    dataset: Annotated[str, typer.Argument(help="Dataset folder or Minari id.")],
+    json_out: JsonOut = None,
+) -> None:
+    """Print a summary table of a dataset."""
+    from apprentice.data import dataset_path, load_dataset
+    from apprentice.eval.report import table
+
+    data = load_dataset(dataset)
+    meta = data.metadata
+    lengths = [len(t) for t in data]
+    stats = data.return_stats() or {}
+    rows: list[dict[str, Any]] = [
+        {"key": "path", "value": str(dataset_path(dataset))},
+        {"key": "dataset id", "value": meta.dataset_id},
+        {"key": "environment", "value": meta.env_id},
+        {"key": "expert", "value": meta.expert},
+        {"key": "algorithm", "value": meta.algorithm},
+        {"key": "observation space", "value": str(meta.observation_space)},
+        {"key": "action space", "value": str(meta.action_space)},
+        {"key": "episodes", "value": len(data)},
+        {"key": "steps", "value": data.n_steps},
+        {
+            "key": "episode length (min/mean/max)",
+            "value": f"{min(lengths)} / {sum(lengths) / len(lengths):.1f} / {max(lengths)}",
+        },
+        {
+            "key": "terminated / truncated",
+            "value": f"{sum(t.terminated for t in data)} / {sum(t.truncated for t in data)}",
+        },
+    ]
+    if stats:
+        rows.append(
+            {"key": "return (mean ± std)", "value": f"{stats['mean']:.2f} ± {stats['std']:.2f}"}
+        )
+        rows.append(
+            {
+                "key": "return (min/median/max)",
+                "value": f"{stats['min']:.2f} / {stats['median']:.2f} / {stats['max']:.2f}",
+            }
+        )
+    console.print(table(rows, title=f"dataset {dataset}"))
+    _write_json({r["key"]: r["value"] for r in rows}, json_out)
+
+
+@demos_app.command("import")
+def demos_import(
+    file: Annotated[
+        Path, typer.Argument(help="An ExpertDataset .npz (obs, actions, rewards, ...).")
+    ],
+    env: Annotated[str, typer.Option(help="Environment id giving the spaces, e.g. CartPole-v1.")],
+    out: Annotated[str, typer.Option(help="Dataset folder, or a Minari id `name-v0`.")],
+    expert: Annotated[str | None, typer.Option(help="Who demonstrated (free text).")] = None,
+    overwrite: Annotated[bool, typer.Option(help="Replace a dataset already at --out.")] = False,
+) -> None:
+    """Import a stable-baselines ExpertDataset .npz as a Minari dataset."""
+    from apprentice.data import import_npz, save_dataset
+
+    _spaces(env)  # an unknown env id fails here, before reading the file
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        dataset = import_npz(file, env=env, expert=expert)
+    for w in caught:
+        err_console.print(f"note: {w.message}", highlight=False, markup=False)
+    path = save_dataset(dataset, out, overwrite=overwrite)
+    console.print(f"imported {len(dataset)} episodes ({dataset.n_steps} steps) to {path}")
+
+
+@demos_app.command("export")
+def demos_export(
+    dataset: Annotated[str, typer.Argument(help="Dataset folder or Minari id.")],
+    out: Annotated[Path, typer.Option(help="The .npz file to write.")],
+    overwrite: Annotated[bool, typer.Option(help="Replace a file already at --out.")] = False,
+) -> None:
+    """Export a dataset in stable-baselines' ExpertDataset .npz layout."""
+    from apprentice.data import export_npz, load_dataset
+
+    path = export_npz(load_dataset(dataset), out, overwrite=overwrite)
+    console.print(f"wrote {path}")
+
+
+app.add_typer(demos_app, name="demos")
+
+
+@app.command("eval")
+def eval_cmd(
+    policy: Annotated[str, typer.Argument(help="Policy folder, `random` or `scripted:NAME`.")],
+    env: Annotated[str, typer.Argument(help="Gymnasium environment id.")],
+    episodes: Annotated[int, typer.Option(min=1, help="Number of evaluation episodes.")] = 100,
+    n_envs: Annotated[
+        int, typer.Option("--envs", min=1, help="Environment copies stepped together.")
+    ] = 8,
+    seed: Seed = 0,
+    deterministic: Annotated[bool, typer.Option(help="Take the most likely action.")] = False,
+    expert: Annotated[
+        str | None,
+        typer.Option(help="Measure random and this expert's returns to normalize the score."),
+    ] = None,
+    random_return: Annotated[
+        float | None, typer.Option(help="Reference return of a random policy.")
+    ] = None,
+    expert_return: Annotated[
+        float | None, typer.Option(help="Reference return of the expert.")
+    ] = None,
+    json_out: JsonOut = None,
+    quiet: Quiet = False,
+) -> None:
+    """Evaluate a policy: returns, lengths, success rate, expert-normalized score."""
+    from apprentice.envs import make_vec
+    from apprentice.eval import References, evaluate
+    from apprentice.eval.report import table
+    from apprentice.experts import resolve_expert
+    from apprentice.nn import RandomPolicy
+
+    if (random_return is None) != (expert_return is None):
+        raise UserError("give both --random-return and --expert-return, or neither")
+    if expert is not None and random_return is not None:
+        raise UserError("give --expert or the two reference returns, not both")
+    venv = make_vec(env, n_envs)
+    try:
+        obs_space, act_space = venv.single_observation_space, venv.single_action_space
+        target = resolve_expert(policy, obs_space, act_space, seed=seed)
+        refs = None
+        if random_return is not None and expert_return is not None:
+            refs = References(random=random_return, expert=expert_return)
+        elif expert is not None:
+            expert_policy = resolve_expert(expert, obs_space, act_space, seed=seed)
+            r = evaluate(RandomPolicy(obs_space, act_space, seed=seed), venv, episodes, seed=seed)
+            e = evaluate(expert_policy, venv, episodes, seed=seed, deterministic=deterministic)
+            refs = References(random=r.mean_return, expert=e.mean_return)
+        result = evaluate(
+            target,
+            venv,
+            episodes,
+            seed=seed,
+            deterministic=deterministic,
+            references=refs,
+            progress=not quiet,
+        )
+    finally:
+        venv.close()
+    row: dict[str, Any] = {
+        "policy": policy,
+        "env": env,
+        "episodes": result.n_episodes,
+        "mean_return": result.mean_return,
+        "std_return": result.std_return,
+        "median_return": result.median_return,
+        "mean_length": result.mean_length,
+        "success_rate": result.success_rate,
+        "normalized": result.normalized,
+    }
+    console.print(table([{"metric": k, "value": v} for k, v in row.items()], title="evaluation"))
+    data = {
+        **result.to_dict(),
+        "policy": policy,
+        "env": env,
+        "references": None if refs is None else vars(refs),
+    }
+    _write_json(data, json_out)
+
+
+_EXITS = tuple(e for e in (getattr(click_exceptions, "Exit", None), typer.Exit) if e is not None)
+
+
+def _fail(message: str) -> None:
+    err_console.print(
+        f"apprentice: error: {message}", highlight=False, markup=False, soft_wrap=True
+    )
+    sys.exit(2)
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Entry point of the ``apprentice`` console script."""
+    command = typer.main.get_command(app)
+    try:
+        code = command.main(args=argv, prog_name="apprentice", standalone_mode=False)
+    except _EXITS as exc:
+        sys.exit(exc.exit_code)
+    except click_exceptions.UsageError as exc:
+        if type(exc).__name__ == "NoArgsIsHelpError" and exc.ctx is not None:
+            text = exc.ctx.get_help()  # typer's rich help prints itself and returns ""
+            if text:
+                console.print(text)
+            sys.exit(0)
+        ctx = exc.ctx
+        where = ctx.command_path if ctx is not None else "apprentice"
+        _fail(f"{exc.format_message()} (see `{where} --help`)")
+    except (typer.Abort, KeyboardInterrupt):
+        err_console.print("aborted")
+        sys.exit(130)
+    except UserError as exc:
+        _fail(str(exc))
+    sys.exit(code if isinstance(code, int) else 0)

@@ -1,0 +1,152 @@
+"""Evaluation: returns, lengths, success rates and expert-normalized scores."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import asdict, dataclass
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium.vector import VectorEnv
+
+from apprentice.data.rollout import SupportsAct, collect
+from apprentice.data.types import Trajectory
+from apprentice.errors import UserError
+
+SUCCESS_KEYS = ("is_success", "success", "win", "won")
+"""Keys of an episode's last ``info`` read as success (the first one present is used)."""
+
+
+@dataclass(frozen=True)
+class References:
+    """Reference returns for normalization: a random policy's and the expert's."""
+
+    random: float
+    expert: float
+
+
+def normalized_score(ret: float, references: References) -> float:
+    """Expert-normalized score ``(R - R_random) / (R_expert - R_random)``: 0 random, 1 expert."""
+    gap = references.expert - references.random
+    if gap == 0:
+        raise UserError(
+            f"normalized score: the expert's return equals the random policy's ({references.expert}); "
+            "the score is undefined"
+        )
+    return (ret - references.random) / gap
+
+
+@dataclass(frozen=True)
+class EvalResult:
+    """What :func:`evaluate` measured over ``n_episodes`` episodes."""
+
+    n_episodes: int
+    mean_return: float
+    std_return: float
+    median_return: float
+    min_return: float
+    max_return: float
+    mean_length: float
+    success_rate: float | None
+    """Fraction of episodes whose last ``info`` reported success; None if the env reports none."""
+    normalized: float | None
+    """Expert-normalized mean return, when references were given."""
+    returns: tuple[float, ...]
+    lengths: tuple[int, ...]
+
+    def to_dict(self) -> dict[str, Any]:
+        """A JSON-serialisable dict."""
+        return asdict(self)
+
+
+def _success(traj: Trajectory) -> bool | None:
+    if not traj.infos:
+        return None
+    last = traj.infos[-1]
+    for key in SUCCESS_KEYS:
+        if key in last:
+            return bool(np.asarray(last[key]).any())
+    return None
+
+
+def summarize(
+    trajectories: Sequence[Trajectory], references: References | None = None
+) -> EvalResult:
+    """Statistics of finished episodes (their rewards must be recorded)."""
+    if not trajectories:
+        raise UserError("evaluate: no episodes to summarize")
+    returns = np.array([t.ret for t in trajectories])
+    lengths = np.array([len(t) for t in trajectories])
+    flags = [_success(t) for t in trajectories]
+    success = None
+    if any(f is not None for f in flags):
+        success = float(np.mean([bool(f) for f in flags]))
+    mean = float(returns.mean())
+    return EvalResult(
+        n_episodes=len(trajectories),
+        mean_return=mean,
+        std_return=float(returns.std()),
+        median_return=float(np.median(returns)),
+        min_return=float(returns.min()),
+        max_return=float(returns.max()),
+        mean_length=float(lengths.mean()),
+        success_rate=success,
+        normalized=None if references is None else normalized_score(mean, references),
+        returns=tuple(float(r) for r in returns),
+        lengths=tuple(int(n) for n in lengths),
+    )
+
+
+def evaluate(
+    policy: SupportsAct,
+    env: gym.Env[Any, Any] | VectorEnv,
+    n_episodes: int = 20,
+    *,
+    seed: int | None = 0,
+    deterministic: bool = False,
+    references: References | Mapping[str, float] | None = None,
+    progress: bool = False,
+) -> EvalResult:
+    """Run ``n_episodes`` episodes and summarize them.
+
+    Args:
+        policy: the policy to evaluate.
+        env: a vector env (faster) or a single env.
+        n_episodes: number of episodes; with an ``N``-copy vector env each copy runs its share.
+        seed: seeds the env resets and the policy.
+        deterministic: act with the most likely action instead of sampling.
+        references: random and expert returns (``References`` or ``{"random": .., "expert": ..}``)
+            for the normalized score.
+        progress: show a progress bar.
+    """
+    refs = References(**references) if isinstance(references, Mapping) else references
+    trajectories = collect(
+        policy,
+        env,
+        n_episodes=n_episodes,
+        seed=seed,
+        deterministic=deterministic,
+        record_infos=True,
+        progress=progress,
+    )
+    return summarize(trajectories, refs)
+
+
+def measure_references(
+    env: gym.Env[Any, Any] | VectorEnv,
+    expert: SupportsAct,
+    n_episodes: int = 20,
+    *,
+    seed: int | None = 0,
+) -> References:
+    """Mean returns of a uniformly random policy and of ``expert`` in ``env``."""
+    from apprentice.nn.policy import RandomPolicy
+
+    if isinstance(env, VectorEnv):
+        obs_space, act_space = env.single_observation_space, env.single_action_space
+    else:
+        obs_space, act_space = env.observation_space, env.action_space
+    random = evaluate(RandomPolicy(obs_space, act_space, seed=seed), env, n_episodes, seed=seed)
+    expert_result = evaluate(expert, env, n_episodes, seed=seed)
+    return References(random=random.mean_return, expert=expert_result.mean_return)

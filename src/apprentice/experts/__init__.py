@@ -1,0 +1,43 @@
+"""Experts: scripted controllers, and the one way to name any expert (``resolve_expert``)."""
+
+from __future__ import annotations
+
+import os
+from typing import Any
+
+import gymnasium as gym
+
+from apprentice.experts.scripted import SCRIPTED, ScriptedPolicy, scripted_expert
+from apprentice.nn.policy import Policy, RandomPolicy, load_policy
+
+__all__ = ["SCRIPTED", "ScriptedPolicy", "resolve_expert", "scripted_expert"]
+
+
+def resolve_expert(
+    spec: str | os.PathLike[str],
+    observation_space: gym.Space[Any],
+    action_space: gym.Space[Any],
+    *,
+    seed: int | None = None,
+) -> Policy:
+    """The policy named by ``spec``: ``random``, ``scripted:NAME``, or a saved policy folder.
+
+    The policy is checked against the environment's spaces.
+    """
+    from apprentice.errors import UserError
+
+    text = os.fspath(spec)
+    if text == "random":
+        return RandomPolicy(observation_space, action_space, seed=seed)
+    if text.startswith("scripted:"):
+        return scripted_expert(text.split(":", 1)[1], observation_space, action_space)
+    policy = load_policy(text)
+    if (
+        policy.action_space != action_space
+        or policy.observation_space.shape != observation_space.shape
+    ):
+        raise UserError(
+            f"{text}: the policy acts in {policy.observation_space} -> {policy.action_space}, "
+            f"the environment is {observation_space} -> {action_space}"
+        )
+    return policy

@@ -1,0 +1,115 @@
+"""Hand-written controllers for the Gymnasium classics, usable as experts by name.
+
+Each is a batched NumPy function of the observation. ``scripted:NAME`` on the command line, or
+:func:`scripted_expert` in Python, gives one as a :class:`~apprentice.nn.Policy`. Returns measured
+with ``apprentice eval scripted:NAME ENV --episodes 100 --seed 0`` are in the README.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from apprentice.errors import UserError
+from apprentice.nn.policy import FunctionPolicy, register_kind
+
+
+def cartpole(obs: np.ndarray) -> np.ndarray:
+    """Push towards where the pole is falling: ``theta + 0.5 theta' + 0.05 x + 0.1 x' > 0``."""
+    x, x_dot, theta, theta_dot = obs.T
+    return np.asarray(theta + 0.5 * theta_dot + 0.05 * x + 0.1 * x_dot > 0, dtype=np.int64)
+
+
+def mountain_car(obs: np.ndarray) -> np.ndarray:
+    """Accelerate in the direction of motion, pumping energy until the car clears the hill."""
+    return np.where(obs[:, 1] >= 0, 2, 0).astype(np.int64)
+
+
+def acrobot(obs: np.ndarray) -> np.ndarray:
+    """Torque in the direction the second joint swings, which pumps energy into the chain."""
+    return np.where(obs[:, 5] > 0, 2, 0).astype(np.int64)
+
+
+def pendulum(obs: np.ndarray) -> np.ndarray:
+    """Energy-pumping swing-up, then a PD controller once the pole is near upright.
+
+    With unit mass and length and ``g = 10``, the energy relative to resting upright is
+    ``E = w^2 / 2 + g (cos(theta) - 1)``; the swing-up torque is ``clip(-5 w E, -2, 2)``, and
+    above ``cos(theta) > 0.9`` the torque is ``clip(-(10 theta + 2 w), -2, 2)``.
+    """
+    cos, sin, w = obs.T
+    theta = np.arctan2(sin, cos)
+    energy = 0.5 * w**2 + 10.0 * (cos - 1.0)
+    swing = np.clip(-5.0 * w * energy, -2.0, 2.0)
+    hold = np.clip(-(10.0 * theta + 2.0 * w), -2.0, 2.0)
+    return np.asarray(np.where(cos > 0.9, hold, swing)[:, None], dtype=np.float32)
+
+
+@dataclass(frozen=True)
+class Scripted:
+    """A registered controller and the environment it is written for."""
+
+    fn: Callable[[np.ndarray], np.ndarray]
+    env_id: str
+
+
+SCRIPTED: Mapping[str, Scripted] = {
+    "cartpole": Scripted(cartpole, "CartPole-v1"),
+    "mountaincar": Scripted(mountain_car, "MountainCar-v0"),
+    "acrobot": Scripted(acrobot, "Acrobot-v1"),
+    "pendulum": Scripted(pendulum, "Pendulum-v1"),
+}
+
+
+class ScriptedPolicy(FunctionPolicy):
+    """A registered controller as a policy; saves as a reference to its name."""
+
+    kind = "scripted"
+
+    def __init__(self, name: str, observation_space: gym.Space[Any], action_space: gym.Space[Any]):
+        super().__init__(SCRIPTED[name].fn, observation_space, action_space)
+        self.name = name
+
+    def config(self) -> dict[str, Any]:
+        """The controller's name."""
+        return {"name": self.name}
+
+
+def scripted_expert(
+    name: str,
+    observation_space: gym.Space[Any] | None = None,
+    action_space: gym.Space[Any] | None = None,
+) -> ScriptedPolicy:
+    """The controller registered as ``name``, checked against the given spaces.
+
+    Without spaces, those of the controller's own environment are used.
+    """
+    if name not in SCRIPTED:
+        raise UserError(
+            f"scripted:{name}: no such controller; known: {', '.join(sorted(SCRIPTED))}"
+        )
+    entry = SCRIPTED[name]
+    env = gym.make(entry.env_id)
+    own_obs, own_act = env.observation_space, env.action_space
+    env.close()
+    for given, own, what in (
+        (observation_space, own_obs, "observation"),
+        (action_space, own_act, "action"),
+    ):
+        if given is not None and (given.shape != own.shape or type(given) is not type(own)):
+            raise UserError(
+                f"scripted:{name}: written for {entry.env_id} ({type(own).__name__} {what}s of "
+                f"shape {own.shape}), but the environment has {type(given).__name__} {what}s of "
+                f"shape {given.shape}; known controllers: "
+                + ", ".join(f"scripted:{k} ({v.env_id})" for k, v in sorted(SCRIPTED.items()))
+            )
+    return ScriptedPolicy(name, observation_space or own_obs, action_space or own_act)
+
+
+register_kind(
+    "scripted", lambda config, tensors, obs, act: scripted_expert(str(config["name"]), obs, act)
+)

@@ -1,0 +1,238 @@
+"""The policy contract: acting only, saved alone, loaded without the code that trained it.
+
+A saved policy is a folder with ``config.json`` (its kind, spaces and architecture) and, when it has
+weights, ``model.safetensors``. Nothing is pickled. :func:`load_policy` dispatches on the ``kind``
+recorded in the config to a loader registered with :func:`register_kind`.
+"""
+
+from __future__ import annotations
+
+import importlib
+import json
+import os
+import shutil
+import uuid
+from abc import ABC, abstractmethod
+from collections.abc import Callable, Mapping
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from apprentice.errors import DataError, UserError
+from apprentice.spaces import space_from_json, space_to_json
+
+FORMAT_VERSION = 1
+CONFIG_FILE = "config.json"
+WEIGHTS_FILE = "model.safetensors"
+
+Loader = Callable[
+    [Mapping[str, Any], Mapping[str, Any], "gym.Space[Any]", "gym.Space[Any]"], "Policy"
+]
+_LOADERS: dict[str, Loader] = {}
+# Kinds whose loader lives in a module that may not be imported yet.
+_PROVIDERS = {
+    "torch": "apprentice.nn.torch_policy",
+    "scripted": "apprentice.experts.scripted",
+}
+
+
+def register_kind(kind: str, loader: Loader) -> None:
+    """Make :func:`load_policy` able to load policies saved with ``config["kind"] == kind``.
+
+    ``loader(config, tensors, observation_space, action_space)`` rebuilds the policy.
+    """
+    _LOADERS[kind] = loader
+
+
+class Policy(ABC):
+    """Maps a batch of observations to a batch of actions."""
+
+    kind: str = ""
+    """Name under which this class's saved policies are loaded (see :func:`register_kind`)."""
+
+    def __init__(self, observation_space: gym.Space[Any], action_space: gym.Space[Any]) -> None:
+        self.observation_space = observation_space
+        self.action_space = action_space
+
+    @abstractmethod
+    def act(self, obs: np.ndarray, *, deterministic: bool = False) -> np.ndarray:
+        """Actions for ``obs`` of shape ``(batch, *obs_shape)``; shape ``(batch, *act_shape)``."""
+
+    def seed(self, seed: int | None) -> None:  # noqa: B027 - deterministic policies need no seed
+        """Reseed the policy's own randomness (a no-op for deterministic policies)."""
+
+    def config(self) -> dict[str, Any]:
+        """JSON-serialisable description from which the loader rebuilds the policy."""
+        return {}
+
+    def tensors(self) -> dict[str, Any]:
+        """Weights to save in ``model.safetensors`` (name -> torch tensor); empty if none."""
+        return {}
+
+    def save(self, path: str | os.PathLike[str], *, overwrite: bool = False) -> Path:
+        """Write the policy to folder ``path``; refuses to replace one unless ``overwrite``."""
+        if not self.kind:
+            raise UserError(f"{type(self).__name__} cannot be saved: it has no registered kind")
+        folder = Path(path)
+        if folder.exists() and not overwrite:
+            raise UserError(
+                f"{folder}: already exists; choose another --out or pass overwrite=True"
+            )
+        config = {
+            "kind": self.kind,
+            "format_version": FORMAT_VERSION,
+            "observation_space": space_to_json(self.observation_space),
+            "action_space": space_to_json(self.action_space),
+            **self.config(),
+        }
+        folder.parent.mkdir(parents=True, exist_ok=True)
+        tmp = folder.parent / f".{folder.name}.partial-{uuid.uuid4().hex[:8]}"
+        tmp.mkdir()
+        try:
+            (tmp / CONFIG_FILE).write_text(json.dumps(config, indent=2) + "\n")
+            tensors = self.tensors()
+            if tensors:
+                from safetensors.torch import save_file
+
+                save_file(
+                    {k: v.detach().contiguous() for k, v in tensors.items()}, tmp / WEIGHTS_FILE
+                )
+            if folder.exists():
+                shutil.rmtree(folder)
+            tmp.rename(folder)
+        finally:
+            if tmp.exists():
+                shutil.rmtree(tmp)
+        return folder
+
+
+def load_policy(path: str | os.PathLike[str]) -> Policy:
+    """Load a policy folder written by :meth:`Policy.save`."""
+    folder = Path(path)
+    file = folder / CONFIG_FILE
+    if not file.is_file():
+        raise UserError(
+            f"{folder}: not a policy folder (no {CONFIG_FILE}); give a folder written by a "
+            "training command, `random`, or `scripted:NAME`"
+        )
+    try:
+        config = json.loads(file.read_text())
+        kind = config["kind"]
+    except (json.JSONDecodeError, KeyError, TypeError) as exc:
+        raise DataError(f"{file}: unreadable policy config ({exc})") from exc
+    if kind not in _LOADERS and kind in _PROVIDERS:
+        importlib.import_module(_PROVIDERS[kind])
+    if kind not in _LOADERS:
+        raise DataError(
+            f"{file}: unknown policy kind {kind!r}; known: {sorted(set(_LOADERS) | set(_PROVIDERS))}"
+        )
+    if config.get("format_version", 1) > FORMAT_VERSION:
+        raise DataError(
+            f"{file}: written by a newer apprentice (format {config['format_version']}); upgrade"
+        )
+    obs_space = space_from_json(config["observation_space"], f"{file}, observation_space")
+    act_space = space_from_json(config["action_space"], f"{file}, action_space")
+    tensors: dict[str, Any] = {}
+    weights = folder / WEIGHTS_FILE
+    if weights.is_file():
+        from safetensors import SafetensorError
+        from safetensors.torch import load_file
+
+        try:
+            tensors = load_file(weights)
+        except (SafetensorError, OSError) as exc:
+            raise DataError(f"{weights}: unreadable weights ({exc})") from exc
+    return _LOADERS[kind](config, tensors, obs_space, act_space)
+
+
+def _batch_size(obs: np.ndarray, space: gym.Space[Any]) -> int:
+    obs = np.asarray(obs)
+    rank = len(space.shape or ())
+    if obs.ndim != rank + 1:
+        raise UserError(
+            f"act: expected a batch of observations of shape (batch, *{space.shape}), got {obs.shape}"
+        )
+    return int(obs.shape[0])
+
+
+class RandomPolicy(Policy):
+    """Uniformly random actions (Gaussian for unbounded Box dimensions), batched."""
+
+    kind = "random"
+
+    def __init__(
+        self,
+        observation_space: gym.Space[Any],
+        action_space: gym.Space[Any],
+        seed: int | None = None,
+    ) -> None:
+        super().__init__(observation_space, action_space)
+        self._rng = np.random.default_rng(seed)
+        action_space.seed(seed)
+
+    def seed(self, seed: int | None) -> None:
+        """Reseed the sampler."""
+        self._rng = np.random.default_rng(seed)
+        self.action_space.seed(seed)
+
+    def act(self, obs: np.ndarray, *, deterministic: bool = False) -> np.ndarray:
+        """Random actions, one per observation; ``deterministic`` is ignored."""
+        n = _batch_size(obs, self.observation_space)
+        space = self.action_space
+        if isinstance(space, spaces.Discrete):
+            return self._rng.integers(space.start, space.start + space.n, size=n).astype(
+                space.dtype
+            )
+        if isinstance(space, spaces.MultiDiscrete):
+            low = space.start
+            return self._rng.integers(low, low + space.nvec, size=(n, *space.shape)).astype(
+                space.dtype
+            )
+        if isinstance(space, spaces.Box):
+            low = np.where(np.isfinite(space.low), space.low, -1.0)
+            high = np.where(np.isfinite(space.high), space.high, 1.0)
+            sample = self._rng.uniform(low, high, size=(n, *space.shape))
+            unbounded = ~(np.isfinite(space.low) & np.isfinite(space.high))
+            if unbounded.any():
+                sample = np.where(unbounded, self._rng.normal(size=sample.shape), sample)
+            if np.issubdtype(space.dtype, np.integer):
+                sample = np.floor(sample)
+            return sample.astype(space.dtype)
+        return np.stack([space.sample() for _ in range(n)])
+
+
+register_kind("random", lambda config, tensors, obs, act: RandomPolicy(obs, act))
+
+
+class FunctionPolicy(Policy):
+    """A policy from a plain Python function: ``fn(obs_batch) -> action_batch``.
+
+    With ``batched=False``, ``fn`` takes one observation and returns one action, and is applied
+    to each row. Such a policy has no saved form unless it is a registered scripted expert.
+    """
+
+    def __init__(
+        self,
+        fn: Callable[[np.ndarray], Any],
+        observation_space: gym.Space[Any],
+        action_space: gym.Space[Any],
+        *,
+        batched: bool = True,
+    ) -> None:
+        super().__init__(observation_space, action_space)
+        self.fn = fn
+        self.batched = batched
+
+    def act(self, obs: np.ndarray, *, deterministic: bool = False) -> np.ndarray:
+        """``fn`` applied to the batch (or to each row)."""
+        obs = np.asarray(obs)
+        _batch_size(obs, self.observation_space)
+        if self.batched:
+            out = np.asarray(self.fn(obs))
+        else:
+            out = np.stack([np.asarray(self.fn(o)) for o in obs])
+        dtype = self.action_space.dtype
+        return out.astype(dtype) if dtype is not None else out

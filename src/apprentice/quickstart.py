@@ -1,0 +1,133 @@
+"""The end-to-end flow on CartPole-v1, with defaults that need no arguments.
+
+expert -> demonstrations on disk (Minari) -> checked and loaded back -> each policy evaluated ->
+a table of returns, expert-normalized scores and wall times (and TensorBoard events, and JSON).
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+from apprentice.data import Dataset, check_dataset, collect, load_dataset, save_dataset
+from apprentice.envs import make_vec
+from apprentice.errors import UserError
+from apprentice.eval import References, evaluate
+from apprentice.experts import resolve_expert
+from apprentice.nn import Policy, RandomPolicy
+from apprentice.runlog import RunLog
+
+
+@dataclass(frozen=True, kw_only=True)
+class QuickstartConfig:
+    """Settings of ``apprentice quickstart``."""
+
+    env_id: str = "CartPole-v1"
+    """Gymnasium environment id."""
+
+    expert: str = "scripted:cartpole"
+    """The demonstrator: ``scripted:NAME``, ``random`` or a policy folder."""
+
+    n_demos: int = 10
+    """Number of expert episodes recorded as demonstrations."""
+
+    eval_episodes: int = 50
+    """Episodes per policy evaluation."""
+
+    n_envs: int = 8
+    """Environment copies stepped together."""
+
+    seed: int = 0
+    """Seed of everything random in the run."""
+
+    out: Path = Path("quickstart-out")
+    """Folder for the run's outputs (its previous contents from a quickstart are replaced)."""
+
+
+def run_quickstart(config: QuickstartConfig, *, progress: bool = True) -> dict[str, Any]:
+    """Run the flow; return ``{"rows": [one per policy], "demos": {...}}``.
+
+    The same is written to ``out/results.json``; TensorBoard events go to ``out/runs``.
+    """
+    if config.n_demos < 1 or config.eval_episodes < 1:
+        raise UserError("quickstart: n_demos and eval_episodes must be at least 1")
+    out = Path(config.out)
+    out.mkdir(parents=True, exist_ok=True)
+    env = make_vec(config.env_id, config.n_envs)
+    obs_space, act_space = env.single_observation_space, env.single_action_space
+    rows: list[dict[str, Any]] = []
+    try:
+        with RunLog(out / "runs") as log:
+            log.text("config", json.dumps(asdict(config), default=str))
+            expert = resolve_expert(config.expert, obs_space, act_space, seed=config.seed)
+
+            start = time.perf_counter()
+            demos = collect(
+                expert, env, n_episodes=config.n_demos, seed=config.seed, progress=progress
+            )
+            dataset = Dataset.from_trajectories(
+                demos,
+                env=env,
+                env_id=config.env_id,
+                expert=config.expert,
+                algorithm="apprentice quickstart",
+                description="Expert demonstrations for the quickstart",
+            )
+            folder = save_dataset(dataset, out / "demos", overwrite=True)
+            problems = check_dataset(folder)
+            if problems:
+                raise RuntimeError(
+                    f"quickstart wrote a dataset that fails its check: {problems[0]}"
+                )
+            if load_dataset(folder) != dataset:
+                raise RuntimeError("quickstart: the dataset read back differs from the one written")
+            demo_time = time.perf_counter() - start
+
+            policies: list[tuple[str, Policy, float]] = [
+                ("random", RandomPolicy(obs_space, act_space, seed=config.seed), 0.0),
+                (f"expert ({config.expert})", expert, 0.0),
+            ]
+            results = []
+            for name, policy, train_time in policies:
+                t0 = time.perf_counter()
+                result = evaluate(
+                    policy, env, config.eval_episodes, seed=config.seed + 1, progress=progress
+                )
+                results.append((name, result, train_time, time.perf_counter() - t0))
+            refs = References(random=results[0][1].mean_return, expert=results[1][1].mean_return)
+            for step, (name, result, train_time, eval_time) in enumerate(results):
+                row = {
+                    "policy": name,
+                    "return": result.mean_return,
+                    "std": result.std_return,
+                    "normalized": (result.mean_return - refs.random) / (refs.expert - refs.random)
+                    if refs.expert != refs.random
+                    else None,
+                    "episodes": result.n_episodes,
+                    "train_s": train_time,
+                    "eval_s": eval_time,
+                }
+                rows.append(row)
+                log.scalars(
+                    {"mean_return": result.mean_return, "mean_length": result.mean_length},
+                    step,
+                    prefix=f"quickstart/{name.split()[0]}/",
+                )
+    finally:
+        env.close()
+    summary = {
+        "config": asdict(config),
+        "demos": {
+            "path": str(folder),
+            "episodes": len(dataset),
+            "steps": dataset.n_steps,
+            "mean_return": (dataset.return_stats() or {}).get("mean"),
+            "collect_s": demo_time,
+        },
+        "rows": rows,
+    }
+    (out / "results.json").write_text(json.dumps(summary, indent=2, default=str) + "\n")
+    return summary
