@@ -155,8 +155,8 @@ class TorchPolicy(Policy):
         if isinstance(space, spaces.MultiDiscrete):
             return MultiCategorical(out, [int(n) for n in space.nvec])
         log_std = self.module.log_std
-        assert log_std is not None
-        std = log_std.exp().expand_as(out)
+        assert isinstance(log_std, torch.Tensor)
+        std = torch.exp(log_std).expand_as(out)
         return Independent(Normal(out, std), 1)
 
     def log_prob(

@@ -1,0 +1,5 @@
+"""``python -m apprentice`` runs the CLI."""
+
+from apprentice.cli import main
+
+main()
