@@ -119,14 +119,14 @@ class TorchPolicy(Policy):
             raise UserError(
                 f"TorchPolicy: {type(observation_space).__name__} observation spaces are not supported"
             )
-        if seed is not None:
-            torch.manual_seed(seed)
-        self.module = nn.Module()
-        self.module.net = mlp(in_dim, _out_dim(action_space), self.hidden_sizes, activation)
+        log_std = None
         if isinstance(action_space, spaces.Box):
-            self.module.log_std = nn.Parameter(
-                torch.full((flat_dim(action_space.shape),), log_std_init)
-            )
+            log_std = torch.full((flat_dim(action_space.shape),), float(log_std_init))
+        with torch.random.fork_rng(devices=[]):  # seed the initial weights, not torch globally
+            if seed is not None:
+                torch.manual_seed(seed)
+            net = mlp(in_dim, _out_dim(action_space), self.hidden_sizes, activation)
+        self.module = PolicyModule(net, log_std)
         self._generator = torch.Generator().manual_seed(0 if seed is None else seed)
 
     def parameters(self) -> Any:

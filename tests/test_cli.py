@@ -1,0 +1,550 @@
+"""The ``apprentice`` command, run as a real subprocess (``python -m apprentice``).
+
+Each call costs a Python start-up plus imports, so datasets that several tests only read are made
+once per module. Most tests give ``--out`` as an absolute path; the tests named ``*_relative_*``
+cover the relative paths a user types at a shell.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import re
+import subprocess
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+TIMEOUT_S = 180
+
+
+def run_cli(*args: str | os.PathLike[str], cwd: Path) -> subprocess.CompletedProcess[str]:
+    """``python -m apprentice ARGS`` in ``cwd``, quiet, with Minari datasets under ``cwd/minari``."""
+    env = {**os.environ, "APPRENTICE_QUIET": "1", "MINARI_DATASETS_PATH": str(cwd / "minari")}
+    return subprocess.run(
+        [sys.executable, "-m", "apprentice", *map(str, args)],
+        cwd=cwd,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=TIMEOUT_S,
+        check=False,
+    )
+
+
+def ok(proc: subprocess.CompletedProcess[str]) -> subprocess.CompletedProcess[str]:
+    """Assert the command succeeded, showing its output when it did not."""
+    assert proc.returncode == 0, (
+        f"exit {proc.returncode}\n--- stdout\n{proc.stdout}\n--- stderr\n{proc.stderr}"
+    )
+    assert "Traceback" not in proc.stderr
+    return proc
+
+
+def assert_user_error(proc: subprocess.CompletedProcess[str]) -> str:
+    """Assert the CLI's contract for a user mistake; return the error line."""
+    detail = f"exit {proc.returncode}\n--- stdout\n{proc.stdout}\n--- stderr\n{proc.stderr}"
+    assert proc.returncode == 2, detail
+    assert "Traceback" not in proc.stderr, detail
+    lines = [line for line in proc.stderr.splitlines() if line.strip()]
+    assert len(lines) == 1, detail
+    assert lines[0].startswith("apprentice: error: "), detail
+    assert len(lines[0]) > len("apprentice: error: "), detail
+    return lines[0]
+
+
+def read_json(path: Path) -> Any:
+    return json.loads(path.read_text())
+
+
+def table_value(text: str, key: str) -> str:
+    """The value cell of the ``key`` row of a two-column rich table."""
+    match = re.search(rf"^│ {re.escape(key)}\s*│\s*(.*?)\s*│$", text, re.MULTILINE)
+    assert match is not None, f"no row {key!r} in\n{text}"
+    return match.group(1)
+
+
+def collect(
+    cwd: Path, out: str | Path, *extra: str, episodes: int = 3
+) -> subprocess.CompletedProcess[str]:
+    return run_cli(
+        "demos",
+        "collect",
+        "CartPole-v1",
+        "--expert",
+        "scripted:cartpole",
+        "--episodes",
+        str(episodes),
+        "--out",
+        out,
+        *extra,
+        cwd=cwd,
+    )
+
+
+# --- shared datasets -------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def workdir(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    return tmp_path_factory.mktemp("cli")
+
+
+@pytest.fixture(scope="module")
+def demos(workdir: Path) -> tuple[Path, subprocess.CompletedProcess[str], Any]:
+    """A 3-episode scripted CartPole dataset; (folder, the collect call, its --json)."""
+    folder = workdir / "demos"
+    proc = ok(collect(workdir, folder, "--json", "collect.json"))
+    return folder, proc, read_json(workdir / "collect.json")
+
+
+# --- help ------------------------------------------------------------------------------------
+
+
+def test_help_lists_verbs_in_flow_order(tmp_path: Path) -> None:
+    proc = ok(run_cli("--help", cwd=tmp_path))
+    assert "Usage: apprentice" in proc.stdout
+    commands = proc.stdout.split("Commands", 1)[1]
+    verbs = re.findall(r"^│ (\w+)\s", commands, re.MULTILINE)
+    assert [v for v in verbs if v in ("quickstart", "demos", "eval")] == [
+        "quickstart",
+        "demos",
+        "eval",
+    ]
+
+
+def test_no_arguments_prints_help(tmp_path: Path) -> None:
+    proc = ok(run_cli(cwd=tmp_path))
+    assert "Usage: apprentice" in proc.stdout
+
+
+def test_demos_help_lists_its_verbs(tmp_path: Path) -> None:
+    proc = ok(run_cli("demos", "--help", cwd=tmp_path))
+    verbs = re.findall(r"^│ (\w+)\s", proc.stdout.split("Commands", 1)[1], re.MULTILINE)
+    assert set(verbs) >= {"collect", "check", "info", "import", "export"}
+
+
+def test_version(tmp_path: Path) -> None:
+    from apprentice import __version__
+
+    proc = ok(run_cli("--version", cwd=tmp_path))
+    assert proc.stdout.strip() == f"apprentice {__version__}"
+
+
+# --- demos collect / info / check ------------------------------------------------------------
+
+
+def test_collect_reports_and_writes_dataset(demos: tuple[Path, Any, Any]) -> None:
+    folder, proc, summary = demos
+    assert (folder / "data" / "metadata.json").is_file()
+    assert (folder / "data" / "main_data.hdf5").is_file()
+    assert re.search(r"saved 3 episodes \(1500 steps, mean return 500\.00\)", proc.stdout)
+    assert summary["path"] == str(folder)
+    assert summary["episodes"] == 3
+    assert summary["steps"] == 1500
+    assert summary["returns"]["mean"] == 500.0
+    assert summary["returns"]["min"] == summary["returns"]["max"] == 500.0
+
+
+def test_info_shows_counts_and_expert(demos: tuple[Path, Any, Any], workdir: Path) -> None:
+    folder, _, _ = demos
+    proc = ok(run_cli("demos", "info", folder, "--json", "info.json", cwd=workdir))
+    assert table_value(proc.stdout, "episodes") == "3"
+    assert table_value(proc.stdout, "steps") == "1500"
+    assert table_value(proc.stdout, "expert") == "scripted:cartpole"
+    assert table_value(proc.stdout, "environment") == "CartPole-v1"
+    assert table_value(proc.stdout, "action space") == "Discrete(2)"
+    assert table_value(proc.stdout, "episode length (min/mean/max)") == "500 / 500.0 / 500"
+    # CartPole-v1's time limit is 500 steps: every scripted episode is truncated, none terminated
+    assert table_value(proc.stdout, "terminated / truncated") == "0 / 3"
+
+    info = read_json(workdir / "info.json")
+    assert info["episodes"] == 3
+    assert info["steps"] == 1500
+    assert info["expert"] == "scripted:cartpole"
+    assert info["environment"] == "CartPole-v1"
+    assert info["path"] == str(folder)
+    assert info["dataset id"] == "demos-v0"
+    assert info["return (mean ± std)"] == "500.00 ± 0.00"
+
+
+def test_check_ok(demos: tuple[Path, Any, Any], workdir: Path) -> None:
+    folder, _, _ = demos
+    proc = ok(run_cli("demos", "check", folder, "--json", "check.json", cwd=workdir))
+    assert proc.stdout.strip() == f"{folder}: ok"
+    assert read_json(workdir / "check.json") == []
+
+
+def test_collect_by_minari_id(tmp_path: Path) -> None:
+    proc = ok(collect(tmp_path, "mytest/cartpole-v0", episodes=2))
+    folder = tmp_path / "minari" / "mytest" / "cartpole-v0"
+    assert (folder / "data" / "metadata.json").is_file()
+    assert not (tmp_path / "mytest").exists(), "an id must not be saved as a folder in cwd"
+    assert "saved 2 episodes" in proc.stdout
+
+    info = ok(run_cli("demos", "info", "mytest/cartpole-v0", "--json", "i.json", cwd=tmp_path))
+    assert table_value(info.stdout, "dataset id") == "mytest/cartpole-v0"
+    data = read_json(tmp_path / "i.json")
+    assert data["path"] == str(folder)
+    assert data["dataset id"] == "mytest/cartpole-v0"
+    assert (data["episodes"], data["steps"]) == (2, 1000)
+
+
+def test_collect_refuses_existing_out_without_overwrite(tmp_path: Path) -> None:
+    folder = tmp_path / "demos"
+    ok(collect(tmp_path, folder, episodes=2))
+    before = (folder / "data" / "main_data.hdf5").read_bytes()
+
+    line = assert_user_error(collect(tmp_path, folder, episodes=1))
+    assert "--overwrite" in line
+    assert str(folder) in line
+    assert (folder / "data" / "main_data.hdf5").read_bytes() == before
+    assert [p.name for p in tmp_path.iterdir() if p.name.startswith(".")] == []
+
+    check = ok(run_cli("demos", "check", folder, cwd=tmp_path))
+    assert check.stdout.strip().endswith(": ok")
+    ok(run_cli("demos", "info", folder, "--json", "i.json", cwd=tmp_path))
+    assert read_json(tmp_path / "i.json")["episodes"] == 2
+
+    # and --overwrite does replace it
+    ok(collect(tmp_path, folder, "--overwrite", episodes=1))
+    ok(run_cli("demos", "info", folder, "--json", "i.json", cwd=tmp_path))
+    assert read_json(tmp_path / "i.json")["episodes"] == 1
+    assert [p.name for p in tmp_path.iterdir() if p.name.startswith(".")] == []
+
+
+def test_collect_relative_out(tmp_path: Path) -> None:
+    """``--out DIR`` as typed at a shell: a path relative to the working directory."""
+    proc = ok(collect(tmp_path, "rel-demos", episodes=1))
+    assert "saved 1 episodes" in proc.stdout
+    assert (tmp_path / "rel-demos" / "data" / "main_data.hdf5").is_file()
+    check = ok(run_cli("demos", "check", "rel-demos", cwd=tmp_path))
+    assert check.stdout.strip() == "rel-demos: ok"
+
+
+# --- export / import -------------------------------------------------------------------------
+
+
+def test_export_import_round_trip(demos: tuple[Path, Any, Any], workdir: Path) -> None:
+    folder, _, _ = demos
+    npz = workdir / "f.npz"
+    proc = ok(run_cli("demos", "export", folder, "--out", npz, cwd=workdir))
+    assert f"wrote {npz}" in proc.stdout
+    with np.load(npz) as data:
+        assert data["obs"].shape == (1500, 4)
+        assert data["actions"].shape == (1500, 1)
+        assert int(data["episode_starts"].sum()) == 3
+        assert data["episode_returns"].tolist() == [500.0, 500.0, 500.0]
+        assert data["final_obs"].shape == (3, 4)
+
+    copy = workdir / "imported"
+    proc = ok(
+        run_cli(
+            "demos",
+            "import",
+            npz,
+            "--env",
+            "CartPole-v1",
+            "--out",
+            copy,
+            "--expert",
+            "scripted:cartpole",
+            cwd=workdir,
+        )
+    )
+    assert "imported 3 episodes (1500 steps)" in proc.stdout
+    # an apprentice export holds the final observations: nothing is dropped, no note printed
+    assert "note:" not in proc.stderr
+
+    ok(run_cli("demos", "info", folder, "--json", "orig.json", cwd=workdir))
+    ok(run_cli("demos", "info", copy, "--json", "copy.json", cwd=workdir))
+    orig, back = read_json(workdir / "orig.json"), read_json(workdir / "copy.json")
+    for key in (
+        "episodes",
+        "steps",
+        "environment",
+        "expert",
+        "observation space",
+        "action space",
+        "episode length (min/mean/max)",
+        "terminated / truncated",
+        "return (mean ± std)",
+    ):
+        assert back[key] == orig[key], key
+    assert back["episodes"] == 3
+    assert back["steps"] == 1500
+    assert ok(run_cli("demos", "check", copy, cwd=workdir)).stdout.strip().endswith(": ok")
+
+
+def test_export_refuses_existing_file_mentions_overwrite(tmp_path: Path) -> None:
+    """The CLI's way to replace a file is ``--overwrite`` (the Python keyword means nothing here)."""
+    folder = tmp_path / "demos"
+    ok(collect(tmp_path, folder, episodes=1))
+    npz = tmp_path / "f.npz"
+    npz.write_bytes(b"keep me")
+    line = assert_user_error(run_cli("demos", "export", folder, "--out", npz, cwd=tmp_path))
+    assert npz.read_bytes() == b"keep me"
+    assert "--overwrite" in line
+
+
+# --- eval ------------------------------------------------------------------------------------
+
+
+def test_eval_scripted_expert(tmp_path: Path) -> None:
+    proc = ok(
+        run_cli(
+            "eval",
+            "scripted:cartpole",
+            "CartPole-v1",
+            "--episodes",
+            "8",
+            "--json",
+            "out.json",
+            cwd=tmp_path,
+        )
+    )
+    assert table_value(proc.stdout, "mean_return") == "500.0"
+    assert table_value(proc.stdout, "episodes") == "8"
+    result = read_json(tmp_path / "out.json")
+    assert result["mean_return"] == 500.0
+    assert result["n_episodes"] == 8
+    assert result["returns"] == [500.0] * 8
+    assert result["normalized"] is None
+    assert result["references"] is None
+    assert result["policy"] == "scripted:cartpole"
+    assert result["env"] == "CartPole-v1"
+
+
+def test_eval_normalized_with_expert(tmp_path: Path) -> None:
+    ok(
+        run_cli(
+            "eval",
+            "scripted:cartpole",
+            "CartPole-v1",
+            "--episodes",
+            "8",
+            "--expert",
+            "scripted:cartpole",
+            "--json",
+            "out.json",
+            cwd=tmp_path,
+        )
+    )
+    result = read_json(tmp_path / "out.json")
+    refs = result["references"]
+    assert set(refs) == {"random", "expert"}
+    assert refs["expert"] == 500.0
+    assert refs["random"] < 100.0  # a random CartPole policy lasts ~20 steps
+    assert result["normalized"] == pytest.approx(1.0, abs=1e-9)
+
+
+def test_eval_normalized_with_reference_returns(tmp_path: Path) -> None:
+    ok(
+        run_cli(
+            "eval",
+            "random",
+            "CartPole-v1",
+            "--episodes",
+            "8",
+            "--random-return",
+            "20",
+            "--expert-return",
+            "500",
+            "--json",
+            "out.json",
+            cwd=tmp_path,
+        )
+    )
+    result = read_json(tmp_path / "out.json")
+    assert result["references"] == {"random": 20.0, "expert": 500.0}
+    assert result["n_episodes"] == 8
+    assert result["mean_return"] == pytest.approx(sum(result["returns"]) / 8)
+    assert result["normalized"] == pytest.approx((result["mean_return"] - 20.0) / 480.0)
+    assert math.isfinite(result["normalized"])
+
+
+# --- user mistakes ---------------------------------------------------------------------------
+
+
+USER_ERRORS = {
+    "unknown env": (["eval", "random", "Foo-v1"], ["Foo-v1"]),
+    "unknown env (collect)": (
+        ["demos", "collect", "Foo-v1", "--expert", "random", "--out", "x"],
+        ["Foo-v1"],
+    ),
+    "missing dataset": (["demos", "info", "nope-dir"], ["nope-dir"]),
+    "missing dataset (check)": (["demos", "check", "nope-dir"], ["nope-dir"]),
+    "folder that is no dataset": (["demos", "info", "notpolicy"], ["notpolicy", "not a dataset"]),
+    "bad option": (["eval", "random", "CartPole-v1", "--bogus"], ["--bogus"]),
+    "unknown verb": (["bogusverb"], ["bogusverb"]),
+    "invalid value": (["eval", "random", "CartPole-v1", "--episodes", "0"], ["--episodes"]),
+    "invalid value (collect)": (
+        ["demos", "collect", "CartPole-v1", "--expert", "random", "--out", "x", "--episodes", "0"],
+        ["--episodes"],
+    ),
+    "scripted expert for the wrong env": (
+        ["eval", "scripted:acrobot", "CartPole-v1"],
+        ["scripted:acrobot", "Acrobot-v1"],
+    ),
+    "unknown scripted expert": (["eval", "scripted:nope", "CartPole-v1"], ["scripted:nope"]),
+    "non-policy folder as policy": (
+        ["eval", "notpolicy", "CartPole-v1"],
+        ["notpolicy", "not a policy folder"],
+    ),
+    "only --random-return": (
+        ["eval", "random", "CartPole-v1", "--random-return", "20"],
+        ["--random-return", "--expert-return"],
+    ),
+    "only --expert-return": (
+        ["eval", "random", "CartPole-v1", "--expert-return", "500"],
+        ["--random-return", "--expert-return"],
+    ),
+    "--expert and reference returns": (
+        ["eval", "random", "CartPole-v1", "--expert", "random"]
+        + ["--random-return", "20", "--expert-return", "500"],
+        ["--expert"],
+    ),
+    "missing npz": (
+        ["demos", "import", "missing.npz", "--env", "CartPole-v1", "--out", "x"],
+        ["missing.npz"],
+    ),
+    "import with unknown env": (
+        ["demos", "import", "missing.npz", "--env", "Foo-v1", "--out", "x"],
+        ["Foo-v1"],
+    ),
+}
+
+
+@pytest.fixture(scope="module")
+def mistakes_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    folder = tmp_path_factory.mktemp("mistakes")
+    (folder / "notpolicy").mkdir()
+    (folder / "notpolicy" / "readme.txt").write_text("not a policy\n")
+    return folder
+
+
+@pytest.mark.parametrize(("args", "words"), USER_ERRORS.values(), ids=USER_ERRORS.keys())
+def test_user_mistake_is_one_line_exit_2(
+    args: list[str], words: list[str], mistakes_dir: Path
+) -> None:
+    proc = run_cli(*args, cwd=mistakes_dir)
+    line = assert_user_error(proc)
+    assert proc.stdout.strip() == ""
+    for word in words:
+        assert word in line
+    assert not (mistakes_dir / "x").exists()
+
+
+# --- demos check on a broken dataset ---------------------------------------------------------
+
+
+def _replace(group: Any, name: str, data: np.ndarray) -> None:
+    del group[name]
+    group.create_dataset(name, data=data)
+
+
+def test_check_names_every_problem(tmp_path: Path) -> None:
+    import h5py
+
+    folder = tmp_path / "broken"
+    ok(collect(tmp_path, folder, episodes=4))
+    with h5py.File(folder / "data" / "main_data.hdf5", "r+") as h5:
+        obs = h5["episode_0/observations"][()]
+        obs[3, 1] = np.nan
+        h5["episode_0/observations"][...] = obs
+
+        actions = h5["episode_1/actions"][()]
+        actions[5] = 7  # CartPole's actions are Discrete(2)
+        h5["episode_1/actions"][...] = actions
+
+        ep2 = h5["episode_2"]
+        _replace(ep2, "observations", ep2["observations"][()][:-1])
+
+        ep3 = h5["episode_3"]
+        for name in ("actions", "rewards", "terminations", "truncations"):
+            _replace(ep3, name, ep3[name][()][:0])
+        _replace(ep3, "observations", ep3["observations"][()][:1])
+
+    proc = run_cli("demos", "check", folder, "--json", "problems.json", cwd=tmp_path)
+    assert proc.returncode == 2, proc.stderr
+    assert "Traceback" not in proc.stderr
+    assert not proc.stdout.strip().endswith(": ok")
+
+    text = " ".join(proc.stderr.split())  # independent of how the console wraps lines
+    for expected in (
+        r"episode 0: observations: NaN",
+        r"episode 1: actions: outside Discrete\(2\)",
+        r"episode 2: observations: .*final observation",
+        r"episode 3: actions: empty",
+    ):
+        assert re.search(expected, text), f"{expected!r} not in\n{proc.stderr}"
+    assert "4 problem(s)" in text
+
+    problems = read_json(tmp_path / "problems.json")
+    by_where = {p["where"]: p for p in problems}
+    assert len(problems) == 4, problems
+    assert set(by_where) == {"episode 0", "episode 1", "episode 2", "episode 3"}
+    assert by_where["episode 0"]["field"] == "observations"
+    assert "NaN" in by_where["episode 0"]["message"]
+    assert "(at 3)" in by_where["episode 0"]["message"]
+    assert by_where["episode 1"]["field"] == "actions"
+    assert "outside" in by_where["episode 1"]["message"]
+    assert "(at 5)" in by_where["episode 1"]["message"]
+    assert by_where["episode 2"]["field"] == "observations"
+    assert "final observation" in by_where["episode 2"]["message"]
+    assert "empty" in by_where["episode 3"]["message"]
+
+
+def test_check_prints_one_line_per_problem(tmp_path: Path) -> None:
+    """Each problem is one ``DATASET: episode N: field: message`` line, whatever its length."""
+    import h5py
+
+    folder = tmp_path / "a-dataset-folder-with-a-rather-long-name-as-real-paths-often-have"
+    ok(collect(tmp_path, folder, episodes=1))
+    with h5py.File(folder / "data" / "main_data.hdf5", "r+") as h5:
+        ep = h5["episode_0"]
+        _replace(ep, "observations", ep["observations"][()][:-1])
+
+    proc = run_cli("demos", "check", folder, cwd=tmp_path)
+    assert proc.returncode == 2
+    lines = [line for line in proc.stderr.splitlines() if line.strip()]
+    assert lines == [
+        f"{folder}: episode 0: observations: 500 for 500 actions: the final observation is missing",
+        f"{folder}: 1 problem(s)",
+    ]
+
+
+# --- quickstart ------------------------------------------------------------------------------
+
+
+def _check_quickstart(proc: subprocess.CompletedProcess[str], out: Path) -> None:
+    ok(proc)
+    assert re.search(r"^│ random\s+│", proc.stdout, re.MULTILINE), proc.stdout
+    assert re.search(r"^│ expert\b", proc.stdout, re.MULTILINE), proc.stdout
+    assert "demonstrations: 10 episodes, 5000 steps" in proc.stdout
+
+    results = read_json(out / "results.json")
+    rows = {row["policy"].split()[0]: row for row in results["rows"]}
+    assert set(rows) == {"random", "expert"}
+    assert rows["random"]["normalized"] == 0.0
+    assert rows["expert"]["normalized"] == 1.0
+    assert rows["expert"]["return"] == 500.0
+    assert rows["random"]["return"] < rows["expert"]["return"]
+    assert results["demos"]["episodes"] == 10
+
+    events = [p.name for p in (out / "runs").iterdir()]
+    assert any(name.startswith("events.out.tfevents") for name in events), events
+    assert (out / "demos" / "data" / "main_data.hdf5").is_file()
+
+
+def test_quickstart(tmp_path: Path) -> None:
+    out = tmp_path / "Q"
+    _check_quickstart(run_cli("quickstart", "--out", out, cwd=tmp_path), out)
+
+
+def test_quickstart_relative_out(tmp_path: Path) -> None:
+    _check_quickstart(run_cli("quickstart", "--out", "Q", cwd=tmp_path), tmp_path / "Q")
