@@ -404,8 +404,10 @@ USER_ERRORS = {
         ["--random-return", "--expert-return"],
     ),
     "--expert and reference returns": (
-        ["eval", "random", "CartPole-v1", "--expert", "random"]
-        + ["--random-return", "20", "--expert-return", "500"],
+        [
+            *("eval", "random", "CartPole-v1", "--expert", "random"),
+            *("--random-return", "20", "--expert-return", "500"),
+        ],
         ["--expert"],
     ),
     "missing npz": (

@@ -23,8 +23,8 @@ try:  # typer >= 0.22 carries its own copy of click
 except ImportError:  # pragma: no cover - older typer uses click itself
     from click import exceptions as click_exceptions  # type: ignore[no-redef]
 
-console = Console()
-err_console = Console(stderr=True)
+console = Console(soft_wrap=True, highlight=False)
+err_console = Console(stderr=True, soft_wrap=True, highlight=False)
 
 FLOW = ("quickstart", "expert", "demos", "train", "eval", "report")
 """Verbs in the order of the flow (expert -> demonstrations -> learner -> evaluation)."""
@@ -199,7 +199,7 @@ def demos_check(
         console.print(f"{dataset}: ok")
         return
     for problem in problems:
-        err_console.print(f"{dataset}: {problem}", highlight=False, markup=False)
+        err_console.print(f"{dataset}: {problem}", highlight=False, markup=False, soft_wrap=True)
     err_console.print(f"{dataset}: {len(problems)} problem(s)")
     raise typer.Exit(2)
 
@@ -268,7 +268,7 @@ def demos_import(
         warnings.simplefilter("always")
         dataset = import_npz(file, env=env, expert=expert)
     for w in caught:
-        err_console.print(f"note: {w.message}", highlight=False, markup=False)
+        err_console.print(f"note: {w.message}", highlight=False, markup=False, soft_wrap=True)
     path = save_dataset(dataset, out, overwrite=overwrite)
     console.print(f"imported {len(dataset)} episodes ({dataset.n_steps} steps) to {path}")
 

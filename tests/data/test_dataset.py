@@ -6,7 +6,6 @@ import numpy as np
 import pytest
 from gymnasium import spaces
 from gymnasium.vector import SyncVectorEnv
-from toy_envs import ConstantPolicy, CountEnv
 
 from apprentice import load_dataset, save_dataset
 from apprentice.data import Dataset, Trajectory, check_dataset, collect, concatenate, dataset_path
@@ -14,6 +13,7 @@ from apprentice.data import dataset as dataset_module
 from apprentice.errors import DataError, UserError
 from apprentice.experts import scripted_expert
 from apprentice.nn import RandomPolicy
+from toy_envs import ConstantPolicy, CountEnv
 
 
 @pytest.fixture(autouse=True)
@@ -82,7 +82,7 @@ def test_loads_a_dataset_minari_wrote():
     env = gym.make("CartPole-v1")
     buffers = []
     for seed in range(3):
-        obs, info = env.reset(seed=seed)
+        obs, _ = env.reset(seed=seed)
         observations, actions, rewards, terms, truncs = [obs], [], [], [], []
         done = False
         while not done:
@@ -236,3 +236,19 @@ def test_save_refuses_empty_dataset(tmp_path):
 
 def test_check_passes_a_sound_dataset(tmp_path):
     assert check_dataset(save_dataset(cartpole_dataset(), tmp_path / "ok")) == []
+
+
+def test_overwrite_never_replaces_a_folder_that_is_not_a_dataset(tmp_path):
+    precious = tmp_path / "thesis"
+    precious.mkdir()
+    (precious / "chapter1.tex").write_text("years of work")
+    with pytest.raises(UserError, match="not a dataset, so it is not replaced"):
+        save_dataset(cartpole_dataset(), precious, overwrite=True)
+    assert (precious / "chapter1.tex").read_text() == "years of work"
+
+
+def test_relative_target_is_saved_where_asked(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    folder = save_dataset(cartpole_dataset(), "rel/demos")
+    assert folder == tmp_path / "rel" / "demos"
+    assert load_dataset("rel/demos") == load_dataset(folder)

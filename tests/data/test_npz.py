@@ -55,7 +55,12 @@ def stable_baselines_file(path, trajs):
 def test_import_of_a_file_without_final_observations(tmp_path):
     env = gym.make_vec("CartPole-v1", num_envs=2, max_episode_steps=50)
     trajs = collect(scripted_expert("cartpole"), env, n_episodes=2, seed=0)
-    trajs += collect(RandomPolicy(env.single_observation_space, env.single_action_space), env, n_episodes=2, seed=1)
+    trajs += collect(
+        RandomPolicy(env.single_observation_space, env.single_action_space),
+        env,
+        n_episodes=2,
+        seed=1,
+    )
     stable_baselines_file(tmp_path / "sb.npz", trajs)
     with pytest.warns(UserWarning, match=r"4 of \d+ steps dropped"):
         data = import_npz(tmp_path / "sb.npz", env=gym.make("CartPole-v1", max_episode_steps=50))
@@ -70,7 +75,9 @@ def test_import_of_a_file_without_final_observations(tmp_path):
 
 def test_import_errors_name_the_file_and_key(tmp_path):
     np.savez(tmp_path / "bad.npz", obs=np.zeros((3, 4)), actions=np.zeros(3))
-    with pytest.raises(DataError, match=r"bad\.npz: missing key\(s\) rewards, episode_returns, episode_starts"):
+    with pytest.raises(
+        DataError, match=r"bad\.npz: missing key\(s\) rewards, episode_returns, episode_starts"
+    ):
         import_npz(tmp_path / "bad.npz", env="CartPole-v1")
     np.savez(
         tmp_path / "short.npz",

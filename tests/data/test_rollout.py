@@ -2,12 +2,12 @@ import gymnasium as gym
 import numpy as np
 import pytest
 from gymnasium.vector import AutoresetMode, SyncVectorEnv
-from toy_envs import ConstantPolicy, CountEnv, FlakyExpert, HashPolicy
 
 from apprentice.data import collect
 from apprentice.errors import UserError
 from apprentice.experts import scripted_expert
 from apprentice.nn import RandomPolicy
+from toy_envs import ConstantPolicy, CountEnv, FlakyExpert, HashPolicy
 
 
 def cartpole_policy():

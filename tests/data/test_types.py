@@ -58,7 +58,9 @@ def test_trajectory_is_frozen_and_read_only():
 def test_equality_is_exact():
     a, b = make_traj(), make_traj()
     assert a == b
-    c = Trajectory(obs=a.obs.astype(np.float64), actions=a.actions, rewards=a.rewards, terminated=True)
+    c = Trajectory(
+        obs=a.obs.astype(np.float64), actions=a.actions, rewards=a.rewards, terminated=True
+    )
     assert a != c  # dtype differs
     d = make_traj(infos=[{"x": np.array([1.0])}, {"x": np.array([2.0])}, {"x": np.array([3.0])}])
     e = make_traj(infos=[{"x": np.array([1.0])}, {"x": np.array([2.0])}, {"x": np.array([3.0])}])

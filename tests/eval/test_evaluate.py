@@ -2,12 +2,12 @@ import gymnasium as gym
 import numpy as np
 import pytest
 from gymnasium.vector import SyncVectorEnv
-from toy_envs import ConstantPolicy, CountEnv
 
 from apprentice import References, evaluate, normalized_score
 from apprentice.errors import UserError
 from apprentice.eval import measure_references
 from apprentice.experts import scripted_expert
+from toy_envs import ConstantPolicy, CountEnv
 
 
 def count_env(n=3, horizon=5):

@@ -28,7 +28,9 @@ def test_torch_policy_save_load_gives_identical_actions(tmp_path, name):
     assert sorted(p.name for p in folder.iterdir()) == ["config.json", "model.safetensors"]
     loaded = load_policy(folder)
     assert isinstance(loaded, TorchPolicy)
-    np.testing.assert_array_equal(policy.act(obs, deterministic=True), loaded.act(obs, deterministic=True))
+    np.testing.assert_array_equal(
+        policy.act(obs, deterministic=True), loaded.act(obs, deterministic=True)
+    )
     policy.seed(7)
     loaded.seed(7)
     sampled = policy.act(obs)
@@ -115,7 +117,9 @@ def test_scripted_expert_saves_by_name_and_resolves(tmp_path):
     obs = np.random.default_rng(0).normal(size=(32, 4)).astype(np.float32)
     np.testing.assert_array_equal(expert.act(obs), loaded.act(obs))
     assert not (tmp_path / "s" / "model.safetensors").exists()
-    assert isinstance(resolve_expert("random", env.observation_space, env.action_space), RandomPolicy)
+    assert isinstance(
+        resolve_expert("random", env.observation_space, env.action_space), RandomPolicy
+    )
     with pytest.raises(UserError, match="no such controller"):
         scripted_expert("nothing")
     torch_policy = TorchPolicy(spaces.Box(-1, 1, (2,)), spaces.Discrete(2)).save(tmp_path / "t")
@@ -129,3 +133,13 @@ def test_seeding_a_policy_leaves_torch_global_rng_alone():
     torch.manual_seed(123)
     TorchPolicy(OBS, spaces.Discrete(2), seed=9)
     torch.testing.assert_close(torch.rand(3), expected)
+
+
+def test_overwrite_never_replaces_a_folder_that_is_not_a_policy(tmp_path):
+    (tmp_path / "notes.txt").write_text("keep me")
+    with pytest.raises(UserError, match="not a policy folder, so it is not replaced"):
+        RandomPolicy(OBS, spaces.Discrete(2)).save(tmp_path, overwrite=True)
+    assert (tmp_path / "notes.txt").read_text() == "keep me"
+    first = RandomPolicy(OBS, spaces.Discrete(2)).save(tmp_path / "p")
+    RandomPolicy(OBS, spaces.Discrete(3)).save(first, overwrite=True)
+    assert load_policy(first).action_space == spaces.Discrete(3)

@@ -423,9 +423,14 @@ def save_dataset(
     from minari.dataset.minari_storage import MinariStorage
 
     folder, dataset_id = _save_path(target)
+    folder = folder.resolve()  # Minari's size bookkeeping mangles relative paths
     if folder.exists() and not overwrite:
         raise UserError(
             f"{folder}: already exists; choose another --out, or pass overwrite=True (--overwrite)"
+        )
+    if folder.exists() and not (folder / "data" / "metadata.json").is_file():
+        raise UserError(
+            f"{folder}: exists and is not a dataset, so it is not replaced; choose another --out"
         )
     if not dataset.trajectories:
         raise UserError("save_dataset: the dataset has no trajectories")

@@ -36,7 +36,9 @@ def export_npz(dataset: Dataset, path: str | os.PathLike[str], *, overwrite: boo
     if path.suffix != ".npz":
         path = path.with_suffix(path.suffix + ".npz")
     if path.exists() and not overwrite:
-        raise UserError(f"{path}: already exists; choose another path or pass overwrite=True")
+        raise UserError(
+            f"{path}: already exists; choose another --out, or pass overwrite=True (--overwrite)"
+        )
     if not dataset.trajectories:
         raise UserError("export_npz: the dataset has no trajectories")
     if any(t.rewards is None for t in dataset):
