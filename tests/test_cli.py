@@ -538,7 +538,7 @@ def _check_quickstart(proc: subprocess.CompletedProcess[str], out: Path) -> None
     assert rows["random"]["return"] < rows["expert"]["return"]
     assert results["demos"]["episodes"] == 10
 
-    events = [p.name for p in (out / "runs").iterdir()]
+    events = [p.name for p in (out / "runs").glob("*/*")]
     assert any(name.startswith("events.out.tfevents") for name in events), events
     assert (out / "demos" / "data" / "main_data.hdf5").is_file()
 

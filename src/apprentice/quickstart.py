@@ -60,7 +60,7 @@ def run_quickstart(config: QuickstartConfig, *, progress: bool = True) -> dict[s
     obs_space, act_space = env.single_observation_space, env.single_action_space
     rows: list[dict[str, Any]] = []
     try:
-        with RunLog(out / "runs") as log:
+        with RunLog(out / "runs" / time.strftime("quickstart-%Y%m%d-%H%M%S")) as log:
             log.text("config", json.dumps(asdict(config), default=str))
             expert = resolve_expert(config.expert, obs_space, act_space, seed=config.seed)
 

@@ -79,7 +79,11 @@ class Policy(ABC):
         folder = Path(path)
         if folder.exists() and not overwrite:
             raise UserError(
-                f"{folder}: already exists; choose another --out or pass overwrite=True"
+                f"{folder}: already exists; choose another --out, or pass overwrite=True (--overwrite)"
+            )
+        if folder.exists() and not (folder / CONFIG_FILE).is_file():
+            raise UserError(
+                f"{folder}: exists and is not a policy folder, so it is not replaced; choose another --out"
             )
         config = {
             "kind": self.kind,
