@@ -41,6 +41,8 @@ def _autoreset_mode(env: VectorEnv) -> AutoresetMode:
 def _split_info(info: Mapping[str, Any], i: int) -> dict[str, Any]:
     """The ``info`` dict of copy ``i`` from a vector env's batched info."""
     out: dict[str, Any] = {}
+    if not info:
+        return out
     for key, value in info.items():
         if key.startswith("_"):
             continue
@@ -52,13 +54,16 @@ def _split_info(info: Mapping[str, Any], i: int) -> dict[str, Any]:
 
 
 class _History:
-    """Per-step batches kept until every copy's current episode has moved past them."""
+    """Per-step batches in growable arrays, kept until every copy's episode has moved past them.
+
+    Row ``r`` holds absolute step ``offset + r`` for all copies, so an episode is one slice.
+    """
 
     def __init__(self) -> None:
         self.offset = 0
-        self.obs: list[np.ndarray] = []
-        self.actions: list[np.ndarray] = []
-        self.rewards: list[np.ndarray] = []
+        self.size = 0
+        self.keep_from = 0
+        self.buffers: list[np.ndarray] = []  # obs, actions, rewards
         self.infos: list[Mapping[str, Any] | None] = []
 
     def append(
@@ -68,10 +73,33 @@ class _History:
         rewards: np.ndarray,
         info: Mapping[str, Any] | None,
     ) -> None:
-        self.obs.append(obs)
-        self.actions.append(actions)
-        self.rewards.append(rewards)
+        batches = (np.asarray(obs), np.asarray(actions), np.asarray(rewards))
+        if not self.buffers:
+            self.buffers = [np.empty((64, *b.shape), dtype=b.dtype) for b in batches]
+        elif self.size == len(self.buffers[0]):
+            self._make_room()
+        for buffer, batch in zip(self.buffers, batches, strict=True):
+            buffer[self.size] = batch
         self.infos.append(info)
+        self.size += 1
+
+    def _make_room(self) -> None:
+        drop = self.keep_from - self.offset
+        live = self.size - drop
+        capacity = len(self.buffers[0])
+        if live <= capacity // 2:  # slide the live rows down
+            for buffer in self.buffers:
+                buffer[:live] = buffer[drop : self.size]
+            del self.infos[:drop]
+            self.offset += drop
+            self.size = live
+        else:  # grow
+            grown = []
+            for buffer in self.buffers:
+                bigger = np.empty((2 * capacity, *buffer.shape[1:]), dtype=buffer.dtype)
+                bigger[: self.size] = buffer[: self.size]
+                grown.append(bigger)
+            self.buffers = grown
 
     def episode(
         self,
@@ -84,26 +112,21 @@ class _History:
         record_infos: bool,
     ) -> Trajectory:
         lo = start - self.offset
-        steps = range(lo, len(self.obs))
+        obs, actions, rewards = (b[lo : self.size, i] for b in self.buffers)
         infos = None
         if record_infos:
-            infos = [_split_info(self.infos[s] or {}, i) for s in steps]
+            infos = [_split_info(self.infos[s] or {}, i) for s in range(lo, self.size)]
             if final_info is not None:
                 infos[-1] = final_info
+        final = np.asarray(final_obs, dtype=obs.dtype)[None]
         return Trajectory(
-            obs=np.stack([self.obs[s][i] for s in steps] + [np.asarray(final_obs)]),
-            actions=np.stack([self.actions[s][i] for s in steps]),
-            rewards=np.array([self.rewards[s][i] for s in steps]),
+            obs=np.concatenate([obs, final]),
+            actions=actions.copy(),
+            rewards=rewards.copy(),
             terminated=terminated,
             truncated=truncated,
             infos=None if infos is None else tuple(infos),
         )
-
-    def trim(self, keep_from: int) -> None:
-        drop = keep_from - self.offset
-        if drop > 256:
-            del self.obs[:drop], self.actions[:drop], self.rewards[:drop], self.infos[:drop]
-            self.offset = keep_from
 
 
 def collect(
@@ -183,7 +206,7 @@ def collect(
             next_obs, rewards, terminated, truncated, info = venv.step(actions)
             history.append(obs, actions, np.asarray(rewards), info if record_infos else None)
             ended = (np.asarray(terminated) | np.asarray(truncated)) & ~resetting
-            for i in map(int, np.flatnonzero(ended)):
+            for i in map(int, np.flatnonzero(ended)) if ended.any() else ():
                 final_info = None
                 final_obs = next_obs[i]
                 if mode is AutoresetMode.SAME_STEP:
@@ -220,5 +243,5 @@ def collect(
                         ended.reshape(-1, *([1] * (np.ndim(next_obs) - 1))), reset_obs, next_obs
                     )
             obs = next_obs
-            history.trim(min(int(start.min()), t))
+            history.keep_from = min(int(start.min()), t)
     return out
