@@ -98,7 +98,18 @@ def workdir(tmp_path_factory: pytest.TempPathFactory) -> Path:
 def demos(workdir: Path) -> tuple[Path, subprocess.CompletedProcess[str], Any]:
     """A 3-episode scripted CartPole dataset; (folder, the collect call, its --json)."""
     folder = workdir / "demos"
-    proc = ok(collect(workdir, folder, "--json", "collect.json"))
+    proc = ok(
+        collect(
+            workdir,
+            folder,
+            "--json",
+            "collect.json",
+            "--description",
+            "test demos",
+            "--author",
+            "Ada",
+        )
+    )
     return folder, proc, read_json(workdir / "collect.json")
 
 
@@ -170,6 +181,7 @@ def test_info_shows_counts_and_expert(demos: tuple[Path, Any, Any], workdir: Pat
     assert info["path"] == str(folder)
     assert info["dataset id"] == "demos-v0"
     assert info["return (mean ± std)"] == "500.00 ± 0.00"
+    assert (info["description"], info["author"]) == ("test demos", "Ada")
 
 
 def test_check_ok(demos: tuple[Path, Any, Any], workdir: Path) -> None:

@@ -116,7 +116,9 @@ def quickstart(
         f"demonstrations: {demos['episodes']} episodes, {demos['steps']} steps, mean return "
         f"{demos['mean_return']:.1f}, saved to {demos['path']} ({demos['collect_s']:.2f} s)"
     )
-    console.print(table(summary["rows"], title=f"quickstart on {config.env_id}"))
+    console.print(
+        table(summary["rows"], title=f"quickstart on {config.env_id} (expert: {config.expert})")
+    )
     console.print(
         f"results: {out / 'results.json'}   TensorBoard: tensorboard --logdir {out / 'runs'}"
     )
@@ -138,16 +140,18 @@ def demos_collect(
     ] = False,
     infos: Annotated[bool, typer.Option(help="Keep every step's info dict.")] = False,
     overwrite: Annotated[bool, typer.Option(help="Replace a dataset already at --out.")] = False,
+    description: Annotated[str | None, typer.Option(help="Free text stored in the metadata.")] = None,
+    author: Annotated[str | None, typer.Option(help="Who made the dataset.")] = None,
     json_out: JsonOut = None,
     quiet: Quiet = False,
 ) -> None:
     """Record an expert's episodes as a demonstration dataset (Minari format)."""
     from apprentice.data import Dataset, collect, save_dataset
-    from apprentice.data.dataset import _save_path
+    from apprentice.data.dataset import save_target
     from apprentice.envs import make_vec
     from apprentice.experts import resolve_expert
 
-    folder, _ = _save_path(out)
+    folder, _ = save_target(out)
     if folder.exists() and not overwrite:
         raise UserError(f"{folder}: already exists; choose another --out, or pass --overwrite")
     venv = make_vec(env, n_envs)
@@ -170,6 +174,8 @@ def demos_collect(
             env_id=env,
             expert=expert,
             algorithm=f"apprentice demos collect ({expert})",
+            description=description,
+            author=author,
         )
     finally:
         venv.close()
@@ -223,6 +229,8 @@ def demos_info(
         {"key": "environment", "value": meta.env_id},
         {"key": "expert", "value": meta.expert},
         {"key": "algorithm", "value": meta.algorithm},
+        {"key": "description", "value": meta.description},
+        {"key": "author", "value": meta.author},
         {"key": "observation space", "value": str(meta.observation_space)},
         {"key": "action space", "value": str(meta.action_space)},
         {"key": "episodes", "value": len(data)},

@@ -31,7 +31,10 @@ def is_quiet() -> bool:
 
 
 class Progress:
-    """A single progress bar, written to stderr: ``with Progress(total=n) as bar: bar.advance()``."""
+    """A single progress bar, written to stderr: ``with Progress(total=n) as bar: bar.advance()``.
+
+    Shown only when stderr is a terminal, so logs and pipes get no bar residue.
+    """
 
     def __init__(
         self, total: float, description: str, *, unit: str = "", disable: bool = False
@@ -44,7 +47,8 @@ class Progress:
         self._task = TaskID(0)
 
     def __enter__(self) -> Progress:
-        if not self._disabled:
+        console = Console(stderr=True)
+        if not self._disabled and console.is_terminal:  # bars are for people at a terminal
             self._bar = _RichProgress(
                 TextColumn("[progress.description]{task.description}"),
                 BarColumn(),
@@ -52,7 +56,7 @@ class Progress:
                 TextColumn(self._unit),
                 TimeElapsedColumn(),
                 TimeRemainingColumn(),
-                console=Console(stderr=True),
+                console=console,
                 transient=True,
             )
             self._bar.__enter__()

@@ -88,7 +88,7 @@ def run_quickstart(config: QuickstartConfig, *, progress: bool = True) -> dict[s
 
             policies: list[tuple[str, Policy, float]] = [
                 ("random", RandomPolicy(obs_space, act_space, seed=config.seed), 0.0),
-                (f"expert ({config.expert})", expert, 0.0),
+                ("expert", expert, 0.0),
             ]
             results = []
             for name, policy, train_time in policies:
@@ -114,7 +114,7 @@ def run_quickstart(config: QuickstartConfig, *, progress: bool = True) -> dict[s
                 log.scalars(
                     {"mean_return": result.mean_return, "mean_length": result.mean_length},
                     step,
-                    prefix=f"quickstart/{name.split()[0]}/",
+                    prefix=f"quickstart/{name}/",
                 )
     finally:
         env.close()

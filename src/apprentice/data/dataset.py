@@ -28,6 +28,7 @@ import numpy as np
 from gymnasium import spaces
 
 from apprentice.data.types import Trajectory, Transitions, flatten
+from apprentice.envs import make
 from apprentice.errors import DataError, UserError
 from apprentice.spaces import space_from_json
 
@@ -97,7 +98,7 @@ class Dataset:
         env_id = metadata.pop("env_id", None)
         if isinstance(env, str):
             env_id = env_id or env
-            made = gym.make(env)
+            made = make(env)
             observation_space = observation_space or made.observation_space
             action_space = action_space or made.action_space
             made.close()
@@ -394,7 +395,8 @@ def dataset_path(id_or_path: str | os.PathLike[str]) -> Path:
     )
 
 
-def _save_path(target: str | os.PathLike[str]) -> tuple[Path, str]:
+def save_target(target: str | os.PathLike[str]) -> tuple[Path, str]:
+    """Where :func:`save_dataset` writes ``target`` (a folder, or a Minari id), and the id it records."""
     text = os.fspath(target)
     if _looks_like_id(text) and not Path(text).exists():
         return _datasets_root() / text, text
@@ -422,7 +424,7 @@ def save_dataset(
     """
     from minari.dataset.minari_storage import MinariStorage
 
-    folder, dataset_id = _save_path(target)
+    folder, dataset_id = save_target(target)
     folder = folder.resolve()  # Minari's size bookkeeping mangles relative paths
     if folder.exists() and not overwrite:
         raise UserError(

@@ -24,6 +24,7 @@ from gymnasium import spaces
 
 from apprentice.data.dataset import Dataset
 from apprentice.data.types import Trajectory
+from apprentice.envs import make
 from apprentice.errors import DataError, UserError
 
 REQUIRED_KEYS = ("obs", "actions", "rewards", "episode_returns", "episode_starts")
@@ -102,7 +103,7 @@ def import_npz(
         )
     env_id = None
     if env is not None:
-        made = gym.make(env) if isinstance(env, str) else env
+        made = make(env) if isinstance(env, str) else env
         observation_space = observation_space or made.observation_space
         action_space = action_space or made.action_space
         spec = made.spec
