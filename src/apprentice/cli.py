@@ -140,7 +140,9 @@ def demos_collect(
     ] = False,
     infos: Annotated[bool, typer.Option(help="Keep every step's info dict.")] = False,
     overwrite: Annotated[bool, typer.Option(help="Replace a dataset already at --out.")] = False,
-    description: Annotated[str | None, typer.Option(help="Free text stored in the metadata.")] = None,
+    description: Annotated[
+        str | None, typer.Option(help="Free text stored in the metadata.")
+    ] = None,
     author: Annotated[str | None, typer.Option(help="Who made the dataset.")] = None,
     json_out: JsonOut = None,
     quiet: Quiet = False,
