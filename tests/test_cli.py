@@ -430,6 +430,31 @@ USER_ERRORS = {
         ["demos", "import", "missing.npz", "--env", "Foo-v1", "--out", "x"],
         ["Foo-v1"],
     ),
+    "env id naming a module that is not there": (
+        ["eval", "random", "nomodule:Bar-v0"],
+        ["nomodule:Bar-v0", "install"],
+    ),
+    "--json into a folder": (
+        ["eval", "random", "CartPole-v1", "--episodes", "2", "--json", "notpolicy"],
+        ["notpolicy"],
+    ),
+    "quickstart --out onto a file": (
+        ["quickstart", "--out", "notpolicy/readme.txt"],
+        ["readme.txt"],
+    ),
+    "collect --overwrite onto a folder that is no dataset": (
+        [
+            "demos",
+            "collect",
+            "CartPole-v1",
+            "--expert",
+            "random",
+            "--out",
+            "notpolicy",
+            "--overwrite",
+        ],
+        ["notpolicy", "not replaced"],
+    ),
 }
 
 

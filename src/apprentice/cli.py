@@ -84,6 +84,12 @@ def _spaces(env_id: str) -> tuple[Any, Any]:
     return spaces
 
 
+def _check_json(path: Path | None) -> None:
+    """Fail before any work when ``--json`` cannot be written."""
+    if path is not None and path.is_dir():
+        raise UserError(f"{path}: is a folder; give --json a file path such as {path / 'out.json'}")
+
+
 def _write_json(data: Any, path: Path | None) -> None:
     if path is not None:
         from apprentice.eval.report import write_json
@@ -102,9 +108,12 @@ def quickstart(
     quiet: Quiet = False,
 ) -> None:
     """Run the whole flow on CartPole-v1 and print a table, one row per policy."""
+    _check_json(json_out)
     from apprentice.eval.report import table
     from apprentice.quickstart import QuickstartConfig, run_quickstart
 
+    if out.exists() and not out.is_dir():
+        raise UserError(f"{out}: is a file; give --out a folder")
     config = QuickstartConfig(out=out, seed=seed)
     console.print(
         f"[bold]apprentice quickstart[/bold]: {config.n_demos} demonstrations of {config.expert} "
@@ -148,6 +157,7 @@ def demos_collect(
     quiet: Quiet = False,
 ) -> None:
     """Record an expert's episodes as a demonstration dataset (Minari format)."""
+    _check_json(json_out)
     from apprentice.data import Dataset, collect, save_dataset
     from apprentice.data.dataset import save_target
     from apprentice.envs import make_vec
@@ -199,6 +209,7 @@ def demos_check(
     json_out: JsonOut = None,
 ) -> None:
     """Report every problem in a dataset; exit 2 if there is any."""
+    _check_json(json_out)
     from apprentice.data import check_dataset
 
     problems = check_dataset(dataset)
@@ -218,12 +229,13 @@ def demos_info(
     json_out: JsonOut = None,
 ) -> None:
     """Print a summary table of a dataset."""
+    _check_json(json_out)
     from apprentice.data import dataset_path, load_dataset
     from apprentice.eval.report import table
 
     data = load_dataset(dataset)
     meta = data.metadata
-    lengths = [len(t) for t in data]
+    lengths = [len(t) for t in data] or [0]
     stats = data.return_stats() or {}
     rows: list[dict[str, Any]] = [
         {"key": "path", "value": str(dataset_path(dataset))},
@@ -323,6 +335,7 @@ def eval_cmd(
     quiet: Quiet = False,
 ) -> None:
     """Evaluate a policy: returns, lengths, success rate, expert-normalized score."""
+    _check_json(json_out)
     from apprentice.envs import make_vec
     from apprentice.eval import References, evaluate
     from apprentice.eval.report import table
@@ -408,4 +421,7 @@ def main(argv: list[str] | None = None) -> None:
         sys.exit(130)
     except UserError as exc:
         _fail(str(exc))
+    except OSError as exc:  # a path the user gave: missing folder, a file where a folder goes...
+        where = f"{exc.filename}: " if exc.filename else ""
+        _fail(f"{where}{exc.strerror or exc}; check the path")
     sys.exit(code if isinstance(code, int) else 0)

@@ -80,3 +80,16 @@ def test_missing_field_and_unreadable_file(folder):
 def test_not_a_dataset(tmp_path):
     with pytest.raises(UserError):
         check_dataset(tmp_path / "nothing")
+
+
+def test_malformed_fields_are_reported_not_raised(folder):
+    with h5py.File(folder / "data" / "main_data.hdf5", "a") as f:
+        replace(f["episode_0"], "observations", np.float32(1.0))
+        obs = f["episode_1/observations"][()]
+        obs[0, 0] = np.inf
+        replace(f["episode_1"], "observations", obs)
+        del f["episode_1/actions"]
+    problems = {(p.where, p.field): p.message for p in check_dataset(folder)}
+    assert "single value" in problems["episode 0", "observations"]
+    assert problems["episode 1", "actions"] == "missing"
+    assert "NaN or inf" in problems["episode 1", "observations"]

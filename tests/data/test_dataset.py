@@ -1,4 +1,5 @@
 import time
+from pathlib import Path
 
 import gymnasium as gym
 import minari
@@ -252,3 +253,64 @@ def test_relative_target_is_saved_where_asked(tmp_path, monkeypatch):
     folder = save_dataset(cartpole_dataset(), "rel/demos")
     assert folder == tmp_path / "rel" / "demos"
     assert load_dataset("rel/demos") == load_dataset(folder)
+
+
+def test_mixed_datasets_keep_what_each_episode_has(tmp_path):
+    env = SyncVectorEnv([lambda: CountEnv(horizon=3) for _ in range(2)])
+    with_infos = collect(ConstantPolicy(1), env, n_episodes=2, seed=0, record_infos=True)
+    plain = collect(ConstantPolicy(0), env, n_episodes=2, seed=0)
+    no_rewards = [Trajectory(obs=t.obs, actions=t.actions, terminated=True) for t in plain]
+    data = concatenate(
+        [Dataset.from_trajectories(part, env=env) for part in (with_infos, plain, no_rewards)]
+    )
+    loaded = load_dataset(save_dataset(data, tmp_path / "mixed"))
+    assert loaded == data
+    assert [t.infos is not None for t in loaded] == [True, True, False, False, False, False]
+    assert [t.rewards is not None for t in loaded] == [True, True, True, True, False, False]
+
+
+def test_empty_and_nested_infos_round_trip(tmp_path):
+    env = gym.make_vec("CartPole-v1", num_envs=2)  # its info dicts are all empty
+    trajs = collect(scripted_expert("cartpole"), env, n_steps=20, seed=0, record_infos=True)
+    nested = Trajectory(
+        obs=np.zeros((4, 4), np.float32),
+        actions=np.zeros(3, np.int64),
+        rewards=np.ones(3),
+        infos=({"a": 1}, {"a": 2, "sub": {"x": 1.5}}, {"a": 3}),
+    )
+    data = Dataset.from_trajectories([*trajs, nested], env=env)
+    loaded = load_dataset(save_dataset(data, tmp_path / "infos"))
+    assert loaded == data
+    assert loaded[0].infos == ({},) * len(loaded[0])
+    assert [set(i) for i in loaded[-1].infos] == [{"a"}, {"a", "sub"}, {"a"}]
+    assert float(loaded[-1].infos[1]["sub"]["x"]) == 1.5
+
+
+def test_dtypes_must_match_the_spaces():
+    env = gym.make("CartPole-v1")
+    wrong = Trajectory(obs=np.zeros((3, 4), np.float64), actions=np.zeros(2, np.int64))
+    with pytest.raises(DataError, match=r"obs have dtype float64, the space says float32; cast"):
+        Dataset.from_trajectories([wrong], env=env)
+    int32_actions = Trajectory(obs=np.zeros((3, 4), np.float32), actions=np.zeros(2, np.int32))
+    assert len(Dataset.from_trajectories([int32_actions], env=env)) == 1
+
+
+def test_trajectories_do_not_share_the_callers_memory():
+    obs = np.zeros((3, 4), np.float32)
+    traj = Trajectory(obs=obs, actions=np.zeros(2, np.int64))
+    obs[0, 0] = 9.0
+    assert traj.obs[0, 0] == 0.0
+
+
+def test_where_a_target_is_saved(tmp_path, monkeypatch, minari_root):
+    monkeypatch.chdir(tmp_path)
+    assert dataset_module.save_target("ns/name-v1") == (
+        minari_root / "ns" / "name-v1",
+        "ns/name-v1",
+    )
+    (tmp_path / "results").mkdir()
+    assert dataset_module.save_target("results/cartpole-v0") == (
+        Path("results/cartpole-v0"),
+        "cartpole-v0",
+    )
+    assert dataset_module.save_target("./plain") == (Path("plain"), "plain-v0")

@@ -96,3 +96,34 @@ def test_import_errors_name_the_file_and_key(tmp_path):
         import_npz(tmp_path / "junk.npz", env="CartPole-v1")
     with pytest.raises(UserError, match="give env"):
         import_npz(tmp_path / "short.npz")
+
+
+def test_import_casts_old_float64_files_to_the_space_dtype(tmp_path):
+    from apprentice.data import check_dataset, save_dataset
+
+    data = dataset()
+    trajs = [t for t in data]
+    obs = np.concatenate([t.obs[:-1] for t in trajs]).astype(np.float64)
+    np.savez(
+        tmp_path / "old.npz",
+        obs=obs,
+        actions=np.concatenate([t.actions for t in trajs]).astype(np.int32).reshape(-1, 1),
+        rewards=np.concatenate([t.rewards for t in trajs]),
+        episode_returns=data.returns(),
+        episode_starts=np.concatenate([np.arange(len(t)) == 0 for t in trajs]),
+    )
+    with pytest.warns(UserWarning, match="steps dropped"):
+        imported = import_npz(tmp_path / "old.npz", env="CartPole-v1")
+    assert imported[0].obs.dtype == np.float32
+    assert check_dataset(save_dataset(imported, tmp_path / "ds")) == []
+    np.savez(tmp_path / "rounds.npz", **{**dict(np.load(tmp_path / "old.npz")), "obs": obs + 1e-12})
+    with pytest.warns(UserWarning) as caught:
+        import_npz(tmp_path / "rounds.npz", env="CartPole-v1")
+    messages = [str(w.message) for w in caught]
+    assert any("'obs' cast from float64 to the space's float32" in m for m in messages), messages
+    assert any("steps dropped" in m for m in messages), messages
+
+
+def test_export_creates_the_parent_folder(tmp_path):
+    path = export_npz(dataset(n_episodes=2), tmp_path / "new" / "dir" / "demo.npz")
+    assert path.is_file()

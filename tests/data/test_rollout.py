@@ -144,3 +144,44 @@ def test_bad_arguments():
         collect(ConstantPolicy(0), env, n_episodes=0)
     with pytest.raises(UserError, match="gymnasium Env"):
         collect(ConstantPolicy(0), "CartPole-v1", n_episodes=1)
+
+
+def per_copy_reference(policy, n_copies, quota, seed, max_steps):
+    """Each copy's episodes from a plain single-env loop seeded with ``seed + i``."""
+    out = []
+    for i in range(n_copies):
+        env = gym.make("CartPole-v1", max_episode_steps=max_steps)
+        obs, _ = env.reset(seed=seed + i)
+        for _ in range(quota[i]):
+            all_obs, acts = [obs], []
+            while True:
+                a = policy.act(obs[None])[0]
+                obs, _, terminated, truncated, _ = env.step(a)
+                all_obs.append(obs)
+                acts.append(a)
+                if terminated or truncated:
+                    break
+            out.append((np.stack(all_obs).tobytes(), np.array(acts).tobytes(), terminated))
+            obs, _ = env.reset()
+    return sorted(out)
+
+
+@pytest.mark.parametrize("mode", list(AutoresetMode))
+def test_each_copy_matches_its_own_single_env_loop(mode):
+    # long and short episodes, several per copy: exercises the history's growing and sliding
+    policy = FlakyExpert(cartpole_policy(), p=0.25)
+    n_copies, n_episodes = 3, 10
+    env = sync_env(n_copies, mode, max_episode_steps=300)
+    got = collect(policy, env, n_episodes=n_episodes, seed=7)
+    quota = [n_episodes // n_copies + (i < n_episodes % n_copies) for i in range(n_copies)]
+    lengths = [len(t) for t in got]
+    assert max(lengths) > 64 and min(lengths) < 64
+    assert sorted(
+        (t.obs.tobytes(), t.actions.astype(np.int64).tobytes(), t.terminated) for t in got
+    ) == per_copy_reference(policy, n_copies, quota, 7, 300)
+
+
+def test_dict_observation_spaces_are_refused_clearly():
+    env = gym.make_vec("Blackjack-v1", num_envs=2, vectorization_mode="sync")
+    with pytest.raises(UserError, match="Tuple observation spaces are not supported"):
+        collect(HashPolicy(), env, n_episodes=1)

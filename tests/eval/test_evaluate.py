@@ -60,3 +60,8 @@ def test_evaluate_is_deterministic_given_seed():
     assert a == b
     assert np.isclose(a.mean_return, np.mean(a.returns))
     assert a.to_dict()["returns"] == list(a.returns) or a.to_dict()["returns"] == a.returns
+
+
+def test_references_with_wrong_keys():
+    with pytest.raises(UserError, match="keys 'random' and 'expert'"):
+        evaluate(ConstantPolicy(1), count_env(), 2, references={"rand": 0.0, "expert": 1.0})

@@ -143,3 +143,49 @@ def test_overwrite_never_replaces_a_folder_that_is_not_a_policy(tmp_path):
     first = RandomPolicy(OBS, spaces.Discrete(2)).save(tmp_path / "p")
     RandomPolicy(OBS, spaces.Discrete(3)).save(first, overwrite=True)
     assert load_policy(first).action_space == spaces.Discrete(3)
+
+
+@pytest.mark.parametrize(
+    ("change", "words"),
+    [
+        ({"kind": None}, "'kind' missing or not a string"),
+        ({"format_version": "2"}, "'format_version' missing or not an integer"),
+        ({"observation_space": None}, "unreadable space"),
+        ({"activation": "gelu"}, "do not make a torch policy"),
+    ],
+)
+def test_corrupted_policy_configs_give_clear_errors(tmp_path, change, words):
+    folder = TorchPolicy(OBS, spaces.Discrete(2), hidden_sizes=(4,)).save(tmp_path / "p")
+    config = json.loads((folder / "config.json").read_text())
+    (folder / "config.json").write_text(json.dumps({**config, **change}))
+    with pytest.raises(DataError, match=words):
+        load_policy(folder)
+
+
+def test_missing_space_in_config(tmp_path):
+    folder = TorchPolicy(OBS, spaces.Discrete(2), hidden_sizes=(4,)).save(tmp_path / "p")
+    config = json.loads((folder / "config.json").read_text())
+    del config["action_space"]
+    (folder / "config.json").write_text(json.dumps(config))
+    with pytest.raises(DataError, match="'action_space' missing"):
+        load_policy(folder)
+
+
+def test_random_policy_covers_integer_box_bounds():
+    space = spaces.Box(0, 3, (2,), np.int64)
+    actions = RandomPolicy(OBS, space, seed=0).act(np.zeros((2000, 3), np.float32))
+    assert set(np.unique(actions).tolist()) == {0, 1, 2, 3}
+
+
+def test_torch_policy_rejects_an_unbatched_observation():
+    with pytest.raises(UserError, match=r"batch of observations of shape \(batch, \*\(3,\)\)"):
+        TorchPolicy(OBS, spaces.Discrete(2)).act(np.zeros(3, np.float32))
+
+
+def test_unseeded_torch_policies_sample_differently():
+    obs = np.zeros((256, 3), np.float32)
+    a = TorchPolicy(OBS, spaces.Discrete(2), seed=0)
+    b = TorchPolicy(OBS, spaces.Discrete(2), seed=0)
+    a.seed(None)
+    b.seed(None)
+    assert not np.array_equal(a.act(obs), b.act(obs))

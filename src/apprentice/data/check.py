@@ -134,16 +134,23 @@ def _check_episode(where: str, group: Any, meta: Any, problems: list[Problem]) -
         if not isinstance(item, h5py.Dataset):
             problems.append(Problem(where, name, "missing"))
             continue
-        data[name] = np.asarray(item[()])
+        value = np.asarray(item[()])
+        if value.ndim == 0:
+            problems.append(Problem(where, name, "a single value, expected one row per step"))
+            continue
+        data[name] = value
     actions = data.get("actions")
     obs = data.get("observations")
-    if actions is None:
-        return
-    n = len(actions) if actions.ndim else 0
-    if n == 0:
+    if actions is not None and len(actions) == 0:
         problems.append(Problem(where, "actions", "empty episode (no steps)"))
         return
-    _check_values(where, "actions", actions, meta.action_space, problems)
+    if actions is not None:
+        _check_values(where, "actions", actions, meta.action_space, problems)
+    if obs is not None:
+        _check_values(where, "observations", obs, meta.observation_space, problems)
+    if actions is None:
+        return
+    n = len(actions)
     if obs is not None:
         if len(obs) == n:
             problems.append(
@@ -155,7 +162,6 @@ def _check_episode(where: str, group: Any, meta: Any, problems: list[Problem]) -
             problems.append(
                 Problem(where, "observations", f"{len(obs)} for {n} actions, expected {n + 1}")
             )
-        _check_values(where, "observations", obs, meta.observation_space, problems)
     rewards = data.get("rewards")
     if rewards is not None:
         if rewards.shape != (n,):

@@ -27,6 +27,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from apprentice._fs import replace_folder
 from apprentice.data.types import Trajectory, Transitions, flatten
 from apprentice.envs import make
 from apprentice.errors import DataError, UserError
@@ -283,6 +284,22 @@ def _check_against_spaces(traj: Trajectory, meta: DatasetMetadata, index: int) -
             f"trajectory {index}: actions have shape {traj.actions.shape}, expected "
             f"(len, *{act_shape}) from action_space {meta.action_space}"
         )
+    for name, values, space in (
+        ("obs", traj.obs, meta.observation_space),
+        ("actions", traj.actions, meta.action_space),
+    ):
+        if not dtype_matches(values.dtype, space):
+            raise DataError(
+                f"trajectory {index}: {name} have dtype {values.dtype}, the space says "
+                f"{space.dtype}; cast them (e.g. .astype(np.{space.dtype}))"
+            )
+
+
+def dtype_matches(dtype: np.dtype[Any], space: gym.Space[Any]) -> bool:
+    """Whether data of ``dtype`` fits ``space``: the same dtype, or both integer kinds."""
+    if space.dtype is None or dtype == space.dtype:
+        return True
+    return bool(np.issubdtype(dtype, np.integer) and np.issubdtype(space.dtype, np.integer))
 
 
 def _same_meta(a: DatasetMetadata, b: DatasetMetadata) -> bool:
@@ -310,6 +327,8 @@ def _infos_to_columns(infos: Sequence[Mapping[str, Any]], where: str) -> dict[st
         if all(isinstance(v, Mapping) for v in values):
             sub = [info.get(key, {}) for info in infos]
             columns[key] = _infos_to_columns(sub, f"{where}, info key {key!r}")
+            if not present.all():
+                columns["_" + key] = present
         else:
             try:
                 stacked = np.asarray(values)
@@ -398,11 +417,12 @@ def dataset_path(id_or_path: str | os.PathLike[str]) -> Path:
 def save_target(target: str | os.PathLike[str]) -> tuple[Path, str]:
     """Where :func:`save_dataset` writes ``target`` (a folder, or a Minari id), and the id it records."""
     text = os.fspath(target)
-    if _looks_like_id(text) and not Path(text).exists():
+    first = Path(text).parts[0] if Path(text).parts else ""
+    if _looks_like_id(text) and not Path(text).exists() and not Path(first).is_dir():
         return _datasets_root() / text, text
     path = Path(text).expanduser()
     name = re.sub(r"[^\w.-]", "_", path.resolve().name) or "dataset"
-    return path, f"{name}-v0"
+    return path, name if re.search(r"-v\d+$", name) else f"{name}-v0"
 
 
 def save_dataset(
@@ -454,13 +474,7 @@ def save_dataset(
         )
         storage.update_episodes(_buffers(dataset))
         storage.update_metadata(_minari_metadata(dataset, dataset_id))
-        if folder.exists():
-            backup = folder.parent / f".{folder.name}.old-{uuid.uuid4().hex[:8]}"
-            folder.rename(backup)
-            tmp.rename(folder)
-            shutil.rmtree(backup)
-        else:
-            tmp.rename(folder)
+        replace_folder(tmp, folder)
     finally:
         if tmp.exists():
             shutil.rmtree(tmp)
@@ -502,8 +516,8 @@ def _minari_metadata(dataset: Dataset, dataset_id: str) -> dict[str, Any]:
             "format_version": FORMAT_VERSION,
             "env_id": meta.env_id,
             "expert": meta.expert,
-            "rewards_recorded": all(t.rewards is not None for t in dataset),
-            "infos_recorded": all(t.infos is not None for t in dataset),
+            "episodes_without_rewards": [i for i, t in enumerate(dataset) if t.rewards is None],
+            "episodes_without_infos": [i for i, t in enumerate(dataset) if t.infos is None],
             "return_stats": dataset.return_stats(),
             "extra": dict(meta.extra),
         },
@@ -565,9 +579,10 @@ def load_dataset(id_or_path: str | os.PathLike[str]) -> Dataset:
     folder = dataset_path(id_or_path)
     raw = read_metadata(folder)
     meta = metadata_from_raw(raw, folder / "data" / "metadata.json")
-    ours = raw.get("apprentice") or {}
-    rewards_recorded = ours.get("rewards_recorded", True)
-    infos_recorded = ours.get("infos_recorded", True)
+    ours = raw.get("apprentice")
+    # Datasets apprentice wrote say which episodes lack rewards or infos; others have what they hold.
+    no_rewards = set(ours.get("episodes_without_rewards", [])) if ours else set()
+    no_infos = set(ours.get("episodes_without_infos", [])) if ours else set()
     try:
         storage = MinariStorage.read(folder / "data")
         episodes = list(storage.get_episodes(range(storage.total_episodes)))
@@ -584,13 +599,13 @@ def load_dataset(id_or_path: str | os.PathLike[str]) -> Dataset:
         terms, truncs = np.asarray(ep["terminations"]), np.asarray(ep["truncations"])
         n = len(actions)
         infos = None
-        if infos_recorded and ep.get("infos"):
-            infos = tuple(_columns_to_infos(ep["infos"], n))
+        if ep["id"] not in no_infos and (ours or ep.get("infos")):
+            infos = tuple(_columns_to_infos(ep.get("infos") or {}, n))
         try:
             traj = Trajectory(
                 obs=obs,
                 actions=actions,
-                rewards=ep["rewards"] if rewards_recorded else None,
+                rewards=None if ep["id"] in no_rewards else ep["rewards"],
                 terminated=bool(terms[-1]) if n else False,
                 truncated=bool(truncs[-1]) if n else False,
                 infos=infos,

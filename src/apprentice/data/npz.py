@@ -22,7 +22,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from apprentice.data.dataset import Dataset
+from apprentice.data.dataset import Dataset, dtype_matches
 from apprentice.data.types import Trajectory
 from apprentice.envs import make
 from apprentice.errors import DataError, UserError
@@ -60,10 +60,27 @@ def export_npz(dataset: Dataset, path: str | os.PathLike[str], *, overwrite: boo
         "terminated": np.array([t.terminated for t in dataset]),
         "truncated": np.array([t.truncated for t in dataset]),
     }
+    path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.partial.npz")
     np.savez(tmp, **arrays)  # type: ignore[arg-type]
     tmp.replace(path)
     return path
+
+
+def _as_space_dtype(values: np.ndarray, space: gym.Space[Any], path: Path, key: str) -> np.ndarray:
+    """``values`` in the space's dtype (old files often hold float64); warns when that rounds."""
+    if dtype_matches(values.dtype, space) or space.dtype is None:
+        return values
+    cast = values.astype(space.dtype)
+    with np.errstate(invalid="ignore"):
+        rounded = not np.array_equal(cast.astype(values.dtype), values, equal_nan=True)
+    if rounded:
+        warnings.warn(
+            f"{path}: key {key!r} cast from {values.dtype} to the space's {space.dtype}, "
+            "which rounds some values",
+            stacklevel=3,
+        )
+    return cast
 
 
 def import_npz(
@@ -128,10 +145,17 @@ def import_npz(
     obs = np.asarray(data["obs"])
     if isinstance(observation_space, spaces.Discrete) and obs.ndim == 2 and obs.shape[1] == 1:
         obs = obs[:, 0]
+    obs = _as_space_dtype(obs, observation_space, path, "obs")
+    actions = _as_space_dtype(actions, action_space, path, "actions")
+    final_obs = None
+    if "final_obs" in data:
+        final_obs = _as_space_dtype(
+            np.asarray(data["final_obs"]), observation_space, path, "final_obs"
+        )
     rewards = np.asarray(data["rewards"]).reshape(-1)
     bounds = [*np.flatnonzero(starts).tolist(), n]
     n_ep = len(bounds) - 1
-    exact = all(k in data for k in EXTRA_KEYS)
+    exact = final_obs is not None and all(k in data for k in EXTRA_KEYS)
     if exact:
         for key in EXTRA_KEYS:
             if len(data[key]) != n_ep:
@@ -144,9 +168,10 @@ def import_npz(
     for e in range(n_ep):
         lo, hi = bounds[e], bounds[e + 1]
         if exact:
+            assert final_obs is not None
             trajectories.append(
                 Trajectory(
-                    obs=np.concatenate([obs[lo:hi], data["final_obs"][e : e + 1]]),
+                    obs=np.concatenate([obs[lo:hi], final_obs[e : e + 1]]),
                     actions=actions[lo:hi],
                     rewards=rewards[lo:hi],
                     terminated=bool(data["terminated"][e]),

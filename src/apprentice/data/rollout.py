@@ -179,6 +179,15 @@ def collect(
         )
     mode = _autoreset_mode(venv)
     num = venv.num_envs
+    for what, space in (
+        ("observation", venv.single_observation_space),
+        ("action", venv.single_action_space),
+    ):
+        if space.shape is None:
+            raise UserError(
+                f"collect: {type(space).__name__} {what} spaces are not supported; flatten them "
+                "(gymnasium.wrappers.FlattenObservation / the vector version)"
+            )
 
     if seed is not None and hasattr(policy, "seed"):
         policy.seed(seed)

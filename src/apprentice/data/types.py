@@ -26,10 +26,14 @@ def _as_array(name: str, value: Any) -> np.ndarray:
 
 
 def _readonly(array: np.ndarray) -> np.ndarray:
-    """A read-only view, so a frozen record cannot be changed through its arrays."""
-    view = array.view()
-    view.flags.writeable = False
-    return view
+    """A read-only copy, so a frozen record cannot be changed through its arrays or their owner.
+
+    Arrays that are already read-only and own their memory (a record's own) are not copied again.
+    """
+    if array.flags.writeable or array.base is not None:
+        array = array.copy()
+    array.flags.writeable = False
+    return array
 
 
 @dataclass(frozen=True, eq=False)

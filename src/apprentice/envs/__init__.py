@@ -15,6 +15,8 @@ from apprentice.errors import UserError
 
 
 def _unknown(env_id: str, exc: Exception) -> UserError:
+    if isinstance(exc, ImportError | gym.error.DependencyNotInstalled):
+        return UserError(f"environment {env_id!r} cannot be made: {exc}; install what it needs")
     close = difflib.get_close_matches(env_id, list(gym.registry), n=3, cutoff=0.6)
     hint = f"; did you mean {', '.join(close)}?" if close else "; see gymnasium.pprint_registry()"
     return UserError(f"unknown environment {env_id!r} ({exc}){hint}")
@@ -24,7 +26,7 @@ def make(env_id: str, **kwargs: Any) -> gym.Env[Any, Any]:
     """``gymnasium.make`` with a one-line error (and suggestions) for an unknown id."""
     try:
         return gym.make(env_id, **kwargs)
-    except gym.error.Error as exc:
+    except (gym.error.Error, ImportError) as exc:
         raise _unknown(env_id, exc) from exc
 
 
@@ -38,5 +40,5 @@ def make_vec(env_id: str, n_envs: int = 8, **kwargs: Any) -> VectorEnv:
         raise UserError(f"n_envs must be at least 1, got {n_envs}")
     try:
         return gym.make_vec(env_id, num_envs=n_envs, **kwargs)
-    except gym.error.Error as exc:
+    except (gym.error.Error, ImportError) as exc:
         raise _unknown(env_id, exc) from exc

@@ -120,7 +120,14 @@ def evaluate(
             for the normalized score.
         progress: show a progress bar.
     """
-    refs = References(**references) if isinstance(references, Mapping) else references
+    if isinstance(references, Mapping):
+        if set(references) != {"random", "expert"}:
+            raise UserError(
+                f"evaluate: references must have keys 'random' and 'expert', got {sorted(references)}"
+            )
+        references = References(
+            random=float(references["random"]), expert=float(references["expert"])
+        )
     trajectories = collect(
         policy,
         env,
@@ -130,7 +137,7 @@ def evaluate(
         record_infos=True,
         progress=progress,
     )
-    return summarize(trajectories, refs)
+    return summarize(trajectories, references)
 
 
 def measure_references(

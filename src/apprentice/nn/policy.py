@@ -21,6 +21,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from apprentice._fs import replace_folder
 from apprentice.errors import DataError, UserError
 from apprentice.spaces import space_from_json, space_to_json
 
@@ -104,9 +105,7 @@ class Policy(ABC):
                 save_file(
                     {k: v.detach().contiguous() for k, v in tensors.items()}, tmp / WEIGHTS_FILE
                 )
-            if folder.exists():
-                shutil.rmtree(folder)
-            tmp.rename(folder)
+            replace_folder(tmp, folder)
         finally:
             if tmp.exists():
                 shutil.rmtree(tmp)
@@ -124,9 +123,29 @@ def load_policy(path: str | os.PathLike[str]) -> Policy:
         )
     try:
         config = json.loads(file.read_text())
-        kind = config["kind"]
-    except (json.JSONDecodeError, KeyError, TypeError) as exc:
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
         raise DataError(f"{file}: unreadable policy config ({exc})") from exc
+    problems = [
+        f"{key!r} missing or not {kind_name}"
+        for key, kind_name, ok in (
+            ("kind", "a string", isinstance(config, dict) and isinstance(config.get("kind"), str)),
+            (
+                "format_version",
+                "an integer",
+                isinstance(config, dict) and isinstance(config.get("format_version", 1), int),
+            ),
+            (
+                "observation_space",
+                "a space",
+                isinstance(config, dict) and "observation_space" in config,
+            ),
+            ("action_space", "a space", isinstance(config, dict) and "action_space" in config),
+        )
+        if not ok
+    ]
+    if problems:
+        raise DataError(f"{file}: unreadable policy config ({'; '.join(problems)})")
+    kind = config["kind"]
     if kind not in _LOADERS and kind in _PROVIDERS:
         importlib.import_module(_PROVIDERS[kind])
     if kind not in _LOADERS:
@@ -149,10 +168,24 @@ def load_policy(path: str | os.PathLike[str]) -> Policy:
             tensors = load_file(weights)
         except (SafetensorError, OSError) as exc:
             raise DataError(f"{weights}: unreadable weights ({exc})") from exc
-    return _LOADERS[kind](config, tensors, obs_space, act_space)
+    try:
+        return _LOADERS[kind](config, tensors, obs_space, act_space)
+    except (KeyError, TypeError, ValueError, RuntimeError) as exc:
+        if isinstance(exc, UserError):
+            raise
+        detail = " ".join(str(exc).split())[:300]
+        raise DataError(
+            f"{folder}: config.json and model.safetensors do not make a {kind} policy ({detail})"
+        ) from exc
 
 
-def _batch_size(obs: np.ndarray, space: gym.Space[Any]) -> int:
+def check_batch(obs: np.ndarray, space: gym.Space[Any]) -> int:
+    """The batch size of ``obs``; a clear error when it is not a batch of ``space``'s shape."""
+    if space.shape is None:
+        raise UserError(
+            f"{type(space).__name__} observation spaces are not supported; flatten them "
+            "(gymnasium.wrappers.FlattenObservation)"
+        )
     obs = np.asarray(obs)
     rank = len(space.shape or ())
     if obs.ndim != rank + 1:
@@ -184,7 +217,7 @@ class RandomPolicy(Policy):
 
     def act(self, obs: np.ndarray, *, deterministic: bool = False) -> np.ndarray:
         """Random actions, one per observation; ``deterministic`` is ignored."""
-        n = _batch_size(obs, self.observation_space)
+        n = check_batch(obs, self.observation_space)
         space = self.action_space
         if isinstance(space, spaces.Discrete):
             return self._rng.integers(space.start, space.start + space.n, size=n).astype(
@@ -196,14 +229,16 @@ class RandomPolicy(Policy):
                 space.dtype
             )
         if isinstance(space, spaces.Box):
+            if np.issubdtype(space.dtype, np.integer):
+                return self._rng.integers(
+                    space.low, space.high, size=(n, *space.shape), endpoint=True
+                ).astype(space.dtype)
             low = np.where(np.isfinite(space.low), space.low, -1.0)
             high = np.where(np.isfinite(space.high), space.high, 1.0)
             sample = self._rng.uniform(low, high, size=(n, *space.shape))
             unbounded = ~(np.isfinite(space.low) & np.isfinite(space.high))
             if unbounded.any():
                 sample = np.where(unbounded, self._rng.normal(size=sample.shape), sample)
-            if np.issubdtype(space.dtype, np.integer):
-                sample = np.floor(sample)
             return sample.astype(space.dtype)
         return np.stack([space.sample() for _ in range(n)])
 
@@ -233,7 +268,7 @@ class FunctionPolicy(Policy):
     def act(self, obs: np.ndarray, *, deterministic: bool = False) -> np.ndarray:
         """``fn`` applied to the batch (or to each row)."""
         obs = np.asarray(obs)
-        _batch_size(obs, self.observation_space)
+        check_batch(obs, self.observation_space)
         if self.batched:
             out = np.asarray(self.fn(obs))
         else:

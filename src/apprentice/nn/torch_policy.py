@@ -25,7 +25,7 @@ from torch.distributions import Categorical, Distribution, Independent, Normal
 
 from apprentice.errors import DataError, UserError
 from apprentice.nn.networks import flat_dim, mlp
-from apprentice.nn.policy import Policy, register_kind
+from apprentice.nn.policy import Policy, check_batch, register_kind
 
 
 class MultiCategorical(Distribution):
@@ -127,15 +127,19 @@ class TorchPolicy(Policy):
                 torch.manual_seed(seed)
             net = mlp(in_dim, _out_dim(action_space), self.hidden_sizes, activation)
         self.module = PolicyModule(net, log_std)
-        self._generator = torch.Generator().manual_seed(0 if seed is None else seed)
+        self._generator = torch.Generator()
+        self.seed(seed)
 
     def parameters(self) -> Any:
         """The trainable parameters (for an optimizer)."""
         return self.module.parameters()
 
     def seed(self, seed: int | None) -> None:
-        """Reseed action sampling."""
-        self._generator.manual_seed(0 if seed is None else seed)
+        """Reseed action sampling (from fresh entropy when ``seed`` is None)."""
+        if seed is None:
+            self._generator.seed()
+        else:
+            self._generator.manual_seed(seed)
 
     def encode(self, obs: np.ndarray | torch.Tensor) -> torch.Tensor:
         """Observation batch as the network's float input, shape ``(batch, in_dim)``."""
@@ -179,6 +183,7 @@ class TorchPolicy(Policy):
     def act(self, obs: np.ndarray, *, deterministic: bool = False) -> np.ndarray:
         """Sampled (or most likely, when ``deterministic``) actions as a NumPy batch."""
         space = self.action_space
+        check_batch(obs, self.observation_space)
         with torch.no_grad():
             dist = self.distribution(obs)
             if deterministic:
@@ -235,7 +240,8 @@ def _load(
     try:
         policy.module.load_state_dict(dict(tensors))
     except RuntimeError as exc:
-        raise DataError(f"model.safetensors does not match config.json ({exc})") from exc
+        detail = " ".join(str(exc).split())[:300]
+        raise DataError(f"model.safetensors does not match config.json ({detail})") from exc
     return policy
 
 
