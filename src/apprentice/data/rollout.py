@@ -53,6 +53,12 @@ def _split_info(info: Mapping[str, Any], i: int) -> dict[str, Any]:
     return out
 
 
+def _frozen(array: np.ndarray) -> np.ndarray:
+    """Mark a fresh array read-only, so ``Trajectory`` takes it without copying it again."""
+    array.flags.writeable = False
+    return array
+
+
 class _History:
     """Per-step batches in growable arrays, kept until every copy's episode has moved past them.
 
@@ -120,9 +126,9 @@ class _History:
                 infos[-1] = final_info
         final = np.asarray(final_obs, dtype=obs.dtype)[None]
         return Trajectory(
-            obs=np.concatenate([obs, final]),
-            actions=actions.copy(),
-            rewards=rewards.copy(),
+            obs=_frozen(np.concatenate([obs, final])),
+            actions=_frozen(actions.copy()),
+            rewards=_frozen(rewards.copy()),
             terminated=terminated,
             truncated=truncated,
             infos=None if infos is None else tuple(infos),
