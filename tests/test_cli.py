@@ -434,6 +434,31 @@ USER_ERRORS = {
         ["eval", "random", "nomodule:Bar-v0"],
         ["nomodule:Bar-v0", "install"],
     ),
+    "expert train with an unknown algorithm": (
+        ["expert", "train", "CartPole-v1", "--algo", "sac", "--out", "x"],
+        ["sac", "ppo"],
+    ),
+    "expert train --set of an unknown field": (
+        ["expert", "train", "CartPole-v1", "--set", "lr=1", "--out", "x"],
+        ["lr", "learning_rate"],
+    ),
+    "expert train --set with a bad value": (
+        ["expert", "train", "CartPole-v1", "--set", "n_epochs=many", "--out", "x"],
+        ["n_epochs", "many"],
+    ),
+    "expert train --set out of range": (
+        ["expert", "train", "CartPole-v1", "--set", "gamma=1.5", "--out", "x"],
+        ["gamma"],
+    ),
+    "expert train into a folder that is not a run": (
+        ["expert", "train", "CartPole-v1", "--out", "notpolicy"],
+        ["notpolicy", "already exists"],
+    ),
+    "expert train --resume without a checkpoint": (
+        ["expert", "train", "CartPole-v1", "--resume", "--out", "x"],
+        ["x", "checkpoint"],
+    ),
+    "expert config of an unknown algorithm": (["expert", "config", "sac"], ["sac"]),
     "--json into a folder": (
         ["eval", "random", "CartPole-v1", "--episodes", "2", "--json", "notpolicy"],
         ["notpolicy"],
@@ -555,6 +580,52 @@ def test_check_prints_one_line_per_problem(tmp_path: Path) -> None:
         f"{folder}: episode 0: observations: 500 for 500 actions: the final observation is missing",
         f"{folder}: 1 problem(s)",
     ]
+
+
+# --- expert train ----------------------------------------------------------------------------
+
+
+def test_expert_train_collect_resume(tmp_path: Path) -> None:
+    run = tmp_path / "run"
+    args = ["expert", "train", "CartPole-v1", "--algo", "a2c", "--steps", "2000", "--out", run]
+    proc = ok(
+        run_cli(
+            *args, "--set", "n_envs=4", "--eval-episodes", "3", "--json", "t.json", cwd=tmp_path
+        )
+    )
+    assert "a2c on CartPole-v1:" in proc.stdout
+    summary = read_json(tmp_path / "t.json")
+    assert summary == read_json(run / "train.json")
+    assert summary["algo"] == "a2c" and summary["config"]["n_envs"] == 4
+    assert summary["env_steps"] >= 2000 and summary["eval"]["episodes"] == 3
+    assert {p.name for p in run.iterdir()} >= {"policy", "checkpoint", "runs", "train.json"}
+    assert any((run / "runs").glob("*/events.out.tfevents*"))
+    # the run folder is an expert for demos collect
+    ok(
+        run_cli(
+            "demos",
+            "collect",
+            "CartPole-v1",
+            "--expert",
+            run,
+            "--episodes",
+            "2",
+            "--out",
+            "d",
+            cwd=tmp_path,
+        )
+    )
+    # a second train into it needs --overwrite; --resume finishes the saved run (already done)
+    assert_user_error(run_cli(*args, cwd=tmp_path))
+    resumed = ok(run_cli(*args, "--resume", "--eval-episodes", "3", cwd=tmp_path))
+    assert "a2c on CartPole-v1:" in resumed.stdout
+    assert read_json(run / "train.json")["env_steps"] == summary["env_steps"]
+
+
+def test_expert_config_lists_fields(tmp_path: Path) -> None:
+    proc = ok(run_cli("expert", "config", "ppo", cwd=tmp_path))
+    for field in ("clip_range", "n_epochs", "learning_rate", "normalize_obs"):
+        assert field in proc.stdout
 
 
 # --- quickstart ------------------------------------------------------------------------------

@@ -80,3 +80,65 @@ class FlakyExpert:
     def act(self, obs, *, deterministic=False):
         a = self.expert.act(obs)
         return np.where(obs_hash(obs) < self.p, 1 - a, a)
+
+
+class MultiDiscreteEnv(gym.Env):
+    """Two-dimensional ``MultiDiscrete([3, 2], start=[-1, 0])`` actions; ends after ``horizon``.
+
+    The observation is a random point in ``[-1, 1]^2``; the reward is 1 for each dimension whose
+    action equals the target ``(1, 0)`` (so 2 at best).
+    """
+
+    metadata = {"render_modes": []}  # noqa: RUF012
+
+    def __init__(self, horizon: int = 8):
+        self.horizon = horizon
+        self.observation_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
+        self.action_space = spaces.MultiDiscrete([3, 2], start=[-1, 0])
+        self.t = 0
+
+    def _obs(self):
+        return self.np_random.uniform(-1, 1, 2).astype(np.float32)
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        self.t = 0
+        return self._obs(), {}
+
+    def step(self, action):
+        assert self.action_space.contains(np.asarray(action)), action
+        self.t += 1
+        reward = float(action[0] == 1) + float(action[1] == 0)
+        return self._obs(), reward, self.t >= self.horizon, False, {}
+
+
+class ImageEnv(gym.Env):
+    """Tiny ``uint8`` images (``(8, 8, 3)`` or, with ``channels_first``, ``(3, 8, 8)``).
+
+    Each image is all dark or all bright at random; action 1 on a bright image (0 on a dark one)
+    earns 1. Ends after ``horizon`` steps.
+    """
+
+    metadata = {"render_modes": []}  # noqa: RUF012
+
+    def __init__(self, horizon: int = 6, channels_first: bool = False):
+        self.horizon = horizon
+        shape = (3, 8, 8) if channels_first else (8, 8, 3)
+        self.observation_space = spaces.Box(0, 255, shape=shape, dtype=np.uint8)
+        self.action_space = spaces.Discrete(2)
+        self.t = 0
+        self.bright = False
+
+    def _obs(self):
+        self.bright = bool(self.np_random.integers(2))
+        return np.full(self.observation_space.shape, 220 if self.bright else 20, dtype=np.uint8)
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        self.t = 0
+        return self._obs(), {}
+
+    def step(self, action):
+        self.t += 1
+        reward = float(int(action) == int(self.bright))
+        return self._obs(), reward, self.t >= self.horizon, False, {}

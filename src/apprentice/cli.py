@@ -117,7 +117,9 @@ def quickstart(
     config = QuickstartConfig(out=out, seed=seed)
     console.print(
         f"[bold]apprentice quickstart[/bold]: {config.n_demos} demonstrations of {config.expert} "
-        f"on {config.env_id}, each policy evaluated over {config.eval_episodes} episodes"
+        f"on {config.env_id}"
+        + (f" (trained for {config.expert_steps} steps)" if config.expert == "ppo" else "")
+        + f", each policy evaluated over {config.eval_episodes} episodes"
     )
     summary = run_quickstart(config, progress=not quiet)
     demos = summary["demos"]
@@ -309,6 +311,85 @@ def demos_export(
 
 
 app.add_typer(demos_app, name="demos")
+
+expert_app = typer.Typer(
+    help="Experts: train an RL expert (PPO, TRPO, A2C, ACKTR, DQN) into a policy folder.",
+    no_args_is_help=True,
+)
+
+
+@expert_app.command("train")
+def expert_train(
+    env: Annotated[str, typer.Argument(help="Gymnasium environment id, e.g. CartPole-v1.")],
+    out: Annotated[Path, typer.Option(help="Folder for policy/, checkpoint/, runs/, train.json.")],
+    algo: Annotated[str, typer.Option(help="ppo, trpo, a2c, acktr or dqn.")] = "ppo",
+    steps: Annotated[int, typer.Option(min=1, help="Environment steps to train for.")] = 100_000,
+    set_: Annotated[
+        list[str] | None,
+        typer.Option(
+            "--set",
+            help="Override a config field, FIELD=VALUE (repeatable); "
+            "`apprentice expert config ALGO` lists them.",
+        ),
+    ] = None,
+    seed: Seed = 0,
+    resume: Annotated[
+        bool, typer.Option(help="Finish the interrupted run whose checkpoint is in --out.")
+    ] = False,
+    overwrite: Annotated[bool, typer.Option(help="Replace a run already in --out.")] = False,
+    checkpoint_every: Annotated[
+        int, typer.Option(min=1, help="Save a resumable checkpoint every this many steps.")
+    ] = 50_000,
+    eval_episodes: Annotated[
+        int, typer.Option(min=1, help="Episodes of the final evaluation.")
+    ] = 20,
+    json_out: JsonOut = None,
+    quiet: Quiet = False,
+) -> None:
+    """Train an RL expert on the environment's reward; the policy lands in OUT/policy."""
+    _check_json(json_out)
+    from apprentice.rl.train import train_expert
+
+    summary = train_expert(
+        env,
+        out,
+        algo=algo,
+        steps=steps,
+        seed=seed,
+        overrides=set_ or (),
+        resume=resume,
+        overwrite=overwrite,
+        checkpoint_every=checkpoint_every,
+        eval_episodes=eval_episodes,
+        progress=not quiet,
+    )
+    ev = summary["eval"]
+    console.print(
+        f"{summary['algo']} on {env}: {summary['env_steps']} steps in {summary['train_s']:.1f} s "
+        f"({summary['steps_per_second']:.0f} steps/s); mean return {ev['mean_return']:.2f} "
+        f"± {ev['std_return']:.2f} over {ev['episodes']} episodes; policy in {summary['policy']}"
+    )
+    _write_json(summary, json_out)
+
+
+@expert_app.command("config")
+def expert_config(
+    algo: Annotated[str, typer.Argument(help="ppo, trpo, a2c, acktr or dqn.")],
+) -> None:
+    """List an algorithm's config fields with their defaults (set them with --set)."""
+    from rich.table import Table
+
+    from apprentice.rl.train import describe_config
+
+    table = Table(title=f"{algo} config")
+    for column in ("field", "default", "meaning"):
+        table.add_column(column)
+    for name, default, doc in describe_config(algo):
+        table.add_row(name, default, doc)
+    console.print(table)
+
+
+app.add_typer(expert_app, name="expert")
 
 
 @app.command("eval")

@@ -12,6 +12,8 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
+from gymnasium.vector import VectorEnv
+
 from apprentice.data import Dataset, check_dataset, collect, load_dataset, save_dataset
 from apprentice.envs import make_vec
 from apprentice.errors import UserError
@@ -28,8 +30,12 @@ class QuickstartConfig:
     env_id: str = "CartPole-v1"
     """Gymnasium environment id."""
 
-    expert: str = "scripted:cartpole"
-    """The demonstrator: ``scripted:NAME``, ``random`` or a policy folder."""
+    expert: str = "ppo"
+    """The demonstrator: an RL algorithm trained here (``ppo``, ``a2c``, ...), ``scripted:NAME``,
+    ``random`` or a policy folder."""
+
+    expert_steps: int = 100_000
+    """Environment steps of the expert's training, when the expert is an RL algorithm."""
 
     n_demos: int = 10
     """Number of expert episodes recorded as demonstrations."""
@@ -52,8 +58,8 @@ def run_quickstart(config: QuickstartConfig, *, progress: bool = True) -> dict[s
 
     The same is written to ``out/results.json``; TensorBoard events go to ``out/runs``.
     """
-    if config.n_demos < 1 or config.eval_episodes < 1:
-        raise UserError("quickstart: n_demos and eval_episodes must be at least 1")
+    if config.n_demos < 1 or config.eval_episodes < 1 or config.expert_steps < 1:
+        raise UserError("quickstart: n_demos, eval_episodes and expert_steps must be at least 1")
     out = Path(config.out)
     out.mkdir(parents=True, exist_ok=True)
     env = make_vec(config.env_id, config.n_envs)
@@ -62,11 +68,16 @@ def run_quickstart(config: QuickstartConfig, *, progress: bool = True) -> dict[s
     try:
         with RunLog(out / "runs" / time.strftime("quickstart-%Y%m%d-%H%M%S")) as log:
             log.text("config", json.dumps(asdict(config), default=str))
-            expert = resolve_expert(config.expert, obs_space, act_space, seed=config.seed)
+            expert, expert_train_s = _expert(config, env, out, progress)
 
             start = time.perf_counter()
             demos = collect(
-                expert, env, n_episodes=config.n_demos, seed=config.seed, progress=progress
+                expert,
+                env,
+                n_episodes=config.n_demos,
+                seed=config.seed,
+                deterministic=True,
+                progress=progress,
             )
             dataset = Dataset.from_trajectories(
                 demos,
@@ -88,13 +99,18 @@ def run_quickstart(config: QuickstartConfig, *, progress: bool = True) -> dict[s
 
             policies: list[tuple[str, Policy, float]] = [
                 ("random", RandomPolicy(obs_space, act_space, seed=config.seed), 0.0),
-                ("expert", expert, 0.0),
+                ("expert", expert, expert_train_s),
             ]
             results = []
             for name, policy, train_time in policies:
                 t0 = time.perf_counter()
                 result = evaluate(
-                    policy, env, config.eval_episodes, seed=config.seed + 1, progress=progress
+                    policy,
+                    env,
+                    config.eval_episodes,
+                    seed=config.seed + 1,
+                    deterministic=True,
+                    progress=progress,
                 )
                 results.append((name, result, train_time, time.perf_counter() - t0))
             refs = References(random=results[0][1].mean_return, expert=results[1][1].mean_return)
@@ -131,3 +147,20 @@ def run_quickstart(config: QuickstartConfig, *, progress: bool = True) -> dict[s
     }
     (out / "results.json").write_text(json.dumps(summary, indent=2, default=str) + "\n")
     return summary
+
+
+def _expert(
+    config: QuickstartConfig, env: VectorEnv, out: Path, progress: bool
+) -> tuple[Policy, float]:
+    """The demonstrator and the seconds spent training it (an RL expert is saved to out/expert)."""
+    from apprentice.rl import LEARNERS
+
+    obs_space, act_space = env.single_observation_space, env.single_action_space
+    if config.expert not in LEARNERS:
+        return resolve_expert(config.expert, obs_space, act_space, seed=config.seed), 0.0
+    learner = LEARNERS[config.expert](seed=config.seed)
+    start = time.perf_counter()
+    policy = learner.learn(config.env_id, config.expert_steps, progress=progress)
+    train_s = time.perf_counter() - start
+    policy.save(out / "expert", overwrite=(out / "expert" / "config.json").is_file())
+    return policy, train_s

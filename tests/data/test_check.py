@@ -36,7 +36,7 @@ def test_reports_every_problem_of_a_corrupted_dataset(folder):
         terms[0] = True
         replace(f["episode_5"], "terminations", terms)
         truncs = f["episode_6/truncations"][()]
-        truncs[-1] = True
+        truncs[0] = True
         replace(f["episode_6"], "truncations", truncs)
         obs = f["episode_7/observations"][()]
         obs[1, 2] = 3.0  # pole angle beyond the observation space's +-0.42 rad
@@ -50,7 +50,7 @@ def test_reports_every_problem_of_a_corrupted_dataset(folder):
     assert "empty" in problems["episode 3", "actions"]
     assert "dtype float64" in problems["episode 4", "observations"]
     assert "before the last step" in problems["episode 5", "terminations"]
-    assert "both terminated and truncated" in problems["episode 6", "terminations"]
+    assert "before the last step" in problems["episode 6", "truncations"]
     assert "outside" in problems["episode 7", "observations"]
     assert len(found) == len(problems) == 8  # one problem per corruption, nothing else
 

@@ -32,9 +32,11 @@ def test_rewards_shape_is_checked():
         Trajectory(obs=np.zeros((4, 2)), actions=np.zeros(3), rewards=np.zeros(2))
 
 
-def test_terminated_and_truncated_are_exclusive():
-    with pytest.raises(DataError, match="terminated.*truncated"):
-        Trajectory(obs=np.zeros((2, 1)), actions=np.zeros(1), terminated=True, truncated=True)
+def test_terminated_and_truncated_may_both_hold():
+    # Gymnasium reports both when a terminal state is reached at the time limit (CartPole's
+    # vector env does at step 500); both flags are kept as given.
+    traj = Trajectory(obs=np.zeros((2, 1)), actions=np.zeros(1), terminated=True, truncated=True)
+    assert traj.terminated and traj.truncated
 
 
 def test_infos_length_is_checked():

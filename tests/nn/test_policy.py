@@ -76,7 +76,9 @@ def test_load_errors(tmp_path):
     with pytest.raises(UserError, match="already exists"):
         policy.save(folder)
     config = json.loads((folder / "config.json").read_text())
-    (folder / "config.json").write_text(json.dumps({**config, "hidden_sizes": [5]}))
+    (folder / "config.json").write_text(
+        json.dumps({**config, "architecture": {**config["architecture"], "hidden_sizes": [5]}})
+    )
     with pytest.raises(DataError, match="does not match config.json"):
         load_policy(folder)
     (folder / "config.json").write_text(json.dumps({**config, "kind": "pickle"}))
@@ -151,7 +153,7 @@ def test_overwrite_never_replaces_a_folder_that_is_not_a_policy(tmp_path):
         ({"kind": None}, "'kind' missing or not a string"),
         ({"format_version": "2"}, "'format_version' missing or not an integer"),
         ({"observation_space": None}, "unreadable space"),
-        ({"activation": "gelu"}, "do not make a torch policy"),
+        ({"architecture": {"network": "mlp", "activation": "gelu"}}, "do not make a torch policy"),
     ],
 )
 def test_corrupted_policy_configs_give_clear_errors(tmp_path, change, words):

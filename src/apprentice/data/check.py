@@ -90,7 +90,7 @@ def check_dataset(id_or_path: str | os.PathLike[str]) -> list[Problem]:
     Checks: metadata and spaces readable; episode count; per episode, the five fields present and
     of matching lengths, not empty, the final observation present, shapes and dtypes matching the
     spaces, no NaN/inf, observations and actions inside their spaces, terminal flags only on the
-    last step and never both.
+    last step (both may be set there, as Gymnasium allows: a terminal state at the time limit).
 
     Raises:
         UserError: when ``id_or_path`` is not a dataset at all.
@@ -180,8 +180,3 @@ def _check_episode(where: str, group: Any, meta: Any, problems: list[Problem]) -
                     where, name, f"True before the last step, in {_steps(values[:-1].astype(bool))}"
                 )
             )
-    both = len(flags) == 2 and all(v.shape == (n,) for v in flags.values())
-    if both and bool(flags["terminations"][-1]) and bool(flags["truncations"][-1]):
-        problems.append(
-            Problem(where, "terminations", "the last step is both terminated and truncated")
-        )

@@ -84,11 +84,6 @@ class Trajectory:
                     f"got {rewards.shape}"
                 )
             object.__setattr__(self, "rewards", _readonly(rewards))
-        if self.terminated and self.truncated:
-            raise DataError(
-                "Trajectory.terminated and Trajectory.truncated: both are True; an episode ends "
-                "either by reaching a terminal state or by being cut short, not both"
-            )
         if self.infos is not None:
             infos = tuple(self.infos)
             if len(infos) != n:
@@ -197,11 +192,6 @@ class Transitions:
                     f"Transitions.{name}: expected bool array of shape ({n},), "
                     f"got {array.dtype} array of shape {array.shape}"
                 )
-        if np.any(self.terminated & self.truncated):
-            raise DataError(
-                "Transitions.terminated and Transitions.truncated: both True at rows "
-                f"{np.flatnonzero(self.terminated & self.truncated)[:5].tolist()}"
-            )
         if self.rewards is not None and self.rewards.shape != (n,):
             raise DataError(f"Transitions.rewards: expected shape ({n},), got {self.rewards.shape}")
 

@@ -20,7 +20,7 @@ def resolve_expert(
     *,
     seed: int | None = None,
 ) -> Policy:
-    """The policy named by ``spec``: ``random``, ``scripted:NAME``, or a saved policy folder.
+    """The policy named by ``spec``: ``random``, ``scripted:NAME``, a policy folder or a training run.
 
     The policy is checked against the environment's spaces.
     """
@@ -31,6 +31,13 @@ def resolve_expert(
         return RandomPolicy(observation_space, action_space, seed=seed)
     if text.startswith("scripted:"):
         return scripted_expert(text.split(":", 1)[1], observation_space, action_space)
+    from pathlib import Path
+
+    if (
+        not (Path(text) / "config.json").is_file()
+        and (Path(text) / "policy" / "config.json").is_file()
+    ):
+        text = str(Path(text) / "policy")  # the folder `apprentice expert train --out` writes
     policy = load_policy(text)
     if (
         policy.action_space != action_space

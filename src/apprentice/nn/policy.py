@@ -36,6 +36,7 @@ _LOADERS: dict[str, Loader] = {}
 # Kinds whose loader lives in a module that may not be imported yet.
 _PROVIDERS = {
     "torch": "apprentice.nn.torch_policy",
+    "q": "apprentice.nn.q_policy",
     "scripted": "apprentice.experts.scripted",
 }
 
@@ -102,9 +103,7 @@ class Policy(ABC):
             if tensors:
                 from safetensors.torch import save_file
 
-                save_file(
-                    {k: v.detach().contiguous() for k, v in tensors.items()}, tmp / WEIGHTS_FILE
-                )
+                save_file({k: v.detach().clone() for k, v in tensors.items()}, tmp / WEIGHTS_FILE)
             replace_folder(tmp, folder)
         finally:
             if tmp.exists():
@@ -170,13 +169,22 @@ def load_policy(path: str | os.PathLike[str]) -> Policy:
             raise DataError(f"{weights}: unreadable weights ({exc})") from exc
     try:
         return _LOADERS[kind](config, tensors, obs_space, act_space)
-    except (KeyError, TypeError, ValueError, RuntimeError) as exc:
-        if isinstance(exc, UserError):
+    except (KeyError, TypeError, ValueError, RuntimeError, UserError) as exc:
+        if isinstance(exc, DataError):
             raise
         detail = " ".join(str(exc).split())[:300]
         raise DataError(
             f"{folder}: config.json and model.safetensors do not make a {kind} policy ({detail})"
         ) from exc
+
+
+def load_weights(module: Any, tensors: Mapping[str, Any]) -> None:
+    """``module.load_state_dict(tensors)``, a :class:`DataError` when they do not match."""
+    try:
+        module.load_state_dict(dict(tensors))
+    except RuntimeError as exc:
+        detail = " ".join(str(exc).split())[:300]
+        raise DataError(f"model.safetensors does not match config.json ({detail})") from exc
 
 
 def check_batch(obs: np.ndarray, space: gym.Space[Any]) -> int:

@@ -1,6 +1,6 @@
 """A stochastic policy with a torch network: categorical, multi-categorical or diagonal Gaussian.
 
-The distribution follows the action space:
+The distribution follows the action space (see :mod:`apprentice.nn.heads`):
 
 * ``Discrete(n)``: categorical over ``n`` logits;
 * ``MultiDiscrete(nvec)``: independent categoricals, one per dimension (e.g. one per team player);
@@ -8,7 +8,10 @@ The distribution follows the action space:
 * ``Box``: diagonal Gaussian with mean from the network and a learned, state-independent
   ``log_std``; sampled actions are clipped to the bounds by :meth:`TorchPolicy.act` only.
 
-``Discrete`` observations are one-hot encoded; other observations are flattened to float.
+Observations are encoded by :meth:`TorchPolicy.encode`: ``Discrete`` ones one-hot, images
+channel-first and (for ``uint8``) scaled to ``[0, 1]``, vectors flattened to float and, with
+``normalize_obs``, standardised by running statistics kept in the module (so they are saved and
+loaded with the weights).
 """
 
 from __future__ import annotations
@@ -21,54 +24,72 @@ import numpy as np
 import torch
 from gymnasium import spaces
 from torch import nn
-from torch.distributions import Categorical, Distribution, Independent, Normal
 
-from apprentice.errors import DataError, UserError
-from apprentice.nn.networks import flat_dim, mlp
-from apprentice.nn.policy import Policy, check_batch, register_kind
+from apprentice.errors import UserError
+from apprentice.nn.heads import ActionHead, CategoricalHead, GaussianHead
+from apprentice.nn.networks import build_network, default_architecture, flat_dim, image_layout
+from apprentice.nn.policy import Policy, check_batch, load_weights, register_kind
+
+OBS_CLIP = 10.0
+"""Normalised observations are clipped to ``[-OBS_CLIP, OBS_CLIP]``."""
 
 
-class MultiCategorical(Distribution):
-    """Independent categoricals over the dimensions of a ``MultiDiscrete`` space."""
+def action_head(space: gym.Space[Any]) -> ActionHead:
+    """The distribution head for an action space."""
+    if isinstance(space, spaces.Discrete):
+        return CategoricalHead([int(space.n)], scalar=True)
+    if isinstance(space, spaces.MultiDiscrete):
+        if space.nvec.ndim != 1:
+            raise UserError(f"MultiDiscrete action spaces must be 1-D, got {space.nvec.shape}")
+        return CategoricalHead([int(n) for n in space.nvec], scalar=False)
+    if isinstance(space, spaces.Box):
+        return GaussianHead(flat_dim(space.shape))
+    raise UserError(
+        f"{type(space).__name__} action spaces are not supported "
+        "(use Discrete, MultiDiscrete or Box)"
+    )
 
-    arg_constraints: dict[str, Any] = {}  # noqa: RUF012 - torch's interface
 
-    def __init__(self, logits: torch.Tensor, nvec: Sequence[int]) -> None:
-        self.parts = [
-            Categorical(logits=chunk) for chunk in torch.split(logits, list(nvec), dim=-1)
-        ]
-        super().__init__(batch_shape=logits.shape[:-1], validate_args=False)
+class ObservationEncoder:
+    """Observation batch -> float network input, shared by a policy and its learner's critics."""
 
-    def sample(
-        self,
-        sample_shape: torch.Size | list[int] | tuple[int, ...] = torch.Size(),  # noqa: B008
+    def __init__(self, space: gym.Space[Any]) -> None:
+        self.space = space
+        self.layout = image_layout(space)
+        self.scale = 1.0 / 255.0 if self.layout is not None and space.dtype == np.uint8 else None
+
+    def __call__(
+        self, obs: np.ndarray | torch.Tensor, stats: tuple[torch.Tensor, torch.Tensor] | None
     ) -> torch.Tensor:
-        """One index per dimension, stacked on the last axis."""
-        return torch.stack([p.sample(sample_shape) for p in self.parts], dim=-1)
-
-    def log_prob(self, value: torch.Tensor) -> torch.Tensor:
-        """Sum of the per-dimension log-probabilities."""
-        return torch.stack([p.log_prob(value[..., i]) for i, p in enumerate(self.parts)], -1).sum(
-            -1
-        )
-
-    def entropy(self) -> torch.Tensor:
-        """Sum of the per-dimension entropies."""
-        return torch.stack([p.entropy() for p in self.parts], dim=-1).sum(-1)
-
-    @property
-    def mode(self) -> torch.Tensor:
-        """Most likely index per dimension."""
-        return torch.stack([p.probs.argmax(-1) for p in self.parts], dim=-1)
+        """Encoded batch; ``stats = (mean, var)`` standardises vector observations."""
+        x = obs if isinstance(obs, torch.Tensor) else torch.from_numpy(np.ascontiguousarray(obs))
+        space = self.space
+        if isinstance(space, spaces.Discrete):
+            return nn.functional.one_hot(x.long() - int(space.start), int(space.n)).float()
+        if self.layout is not None:
+            x = x.float() if self.scale is None else x.float() * self.scale
+            return x.permute(0, 3, 1, 2) if self.layout == "hwc" else x
+        x = x.reshape(x.shape[0], -1).float()
+        if stats is not None:
+            mean, var = stats
+            x = ((x - mean) * torch.rsqrt(var + 1e-8)).clamp(-OBS_CLIP, OBS_CLIP)
+        return x
 
 
 class PolicyModule(nn.Module):
-    """The policy's trainable part: the network, and ``log_std`` for Box actions."""
+    """The policy's saved part: the network, ``log_std`` for Box actions, observation statistics."""
 
-    def __init__(self, net: nn.Module, log_std: torch.Tensor | None) -> None:
+    def __init__(self, net: nn.Module, log_std: torch.Tensor | None, obs_dim: int | None) -> None:
         super().__init__()
         self.net = net
         self.log_std: nn.Parameter | None = None if log_std is None else nn.Parameter(log_std)
+        self.obs_mean: torch.Tensor | None
+        self.obs_var: torch.Tensor | None
+        if obs_dim is None:
+            self.obs_mean = self.obs_var = None
+        else:
+            self.register_buffer("obs_mean", torch.zeros(obs_dim))
+            self.register_buffer("obs_var", torch.ones(obs_dim))
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         """The network's output for encoded observations."""
@@ -76,25 +97,20 @@ class PolicyModule(nn.Module):
         return out
 
 
-def _out_dim(space: gym.Space[Any]) -> int:
-    if isinstance(space, spaces.Discrete):
-        return int(space.n)
-    if isinstance(space, spaces.MultiDiscrete):
-        if space.nvec.ndim != 1:
-            raise UserError(
-                f"TorchPolicy: MultiDiscrete action spaces must be 1-D, got {space.nvec.shape}"
-            )
-        return int(space.nvec.sum())
-    if isinstance(space, spaces.Box):
-        return flat_dim(space.shape)
-    raise UserError(
-        f"TorchPolicy: {type(space).__name__} action spaces are not supported "
-        "(use Discrete, MultiDiscrete or Box)"
-    )
-
-
 class TorchPolicy(Policy):
-    """An MLP policy; the network is ``net`` and for Box actions ``log_std`` is a parameter."""
+    """A policy network (MLP for vectors, CNN for images) and its action distribution.
+
+    Args:
+        observation_space: the env's single observation space.
+        action_space: the env's single action space.
+        hidden_sizes: hidden layer widths of the MLP (vector observations).
+        activation: MLP activation, one of :data:`~apprentice.nn.networks.ACTIVATIONS`.
+        architecture: a full architecture dict (see
+            :func:`~apprentice.nn.networks.default_architecture`); overrides the two above.
+        log_std_init: initial ``log_std`` of a Gaussian policy.
+        normalize_obs: standardise vector observations by statistics a learner maintains.
+        seed: seeds the initial weights and action sampling (never torch's global generator).
+    """
 
     kind = "torch"
 
@@ -105,34 +121,42 @@ class TorchPolicy(Policy):
         *,
         hidden_sizes: Sequence[int] = (64, 64),
         activation: str = "tanh",
+        architecture: Mapping[str, Any] | None = None,
         log_std_init: float = 0.0,
+        normalize_obs: bool = False,
         seed: int | None = None,
     ) -> None:
         super().__init__(observation_space, action_space)
-        self.hidden_sizes = tuple(int(h) for h in hidden_sizes)
-        self.activation = activation
-        if isinstance(observation_space, spaces.Discrete):
-            in_dim = int(observation_space.n)
-        elif isinstance(observation_space, spaces.Box | spaces.MultiDiscrete | spaces.MultiBinary):
-            in_dim = flat_dim(observation_space.shape)
-        else:
-            raise UserError(
-                f"TorchPolicy: {type(observation_space).__name__} observation spaces are not supported"
-            )
-        log_std = None
-        if isinstance(action_space, spaces.Box):
-            log_std = torch.full((flat_dim(action_space.shape),), float(log_std_init))
+        self.architecture = dict(
+            architecture or default_architecture(observation_space, hidden_sizes, activation)
+        )
+        self.head = action_head(action_space)
+        self.encoder = ObservationEncoder(observation_space)
+        if normalize_obs and (
+            self.encoder.layout is not None or not isinstance(observation_space, spaces.Box)
+        ):
+            raise UserError("normalize_obs applies to vector (Box) observations only")
+        self.normalize_obs = normalize_obs
+        box = isinstance(action_space, spaces.Box)
+        n_out = self.head.n_params // 2 if box else self.head.n_params
         with torch.random.fork_rng(devices=[]):  # seed the initial weights, not torch globally
             if seed is not None:
                 torch.manual_seed(seed)
-            net = mlp(in_dim, _out_dim(action_space), self.hidden_sizes, activation)
-        self.module = PolicyModule(net, log_std)
+            net = build_network(observation_space, n_out, self.architecture)
+        log_std = torch.full((n_out,), float(log_std_init)) if box else None
+        obs_dim = flat_dim(observation_space.shape or ()) if normalize_obs else None
+        self.module = PolicyModule(net, log_std, obs_dim)
         self._generator = torch.Generator()
         self.seed(seed)
 
     def parameters(self) -> Any:
         """The trainable parameters (for an optimizer)."""
         return self.module.parameters()
+
+    @property
+    def generator(self) -> torch.Generator:
+        """The generator action sampling draws from."""
+        return self._generator
 
     def seed(self, seed: int | None) -> None:
         """Reseed action sampling (from fresh entropy when ``seed`` is None)."""
@@ -141,68 +165,38 @@ class TorchPolicy(Policy):
         else:
             self._generator.manual_seed(seed)
 
+    def obs_stats(self) -> tuple[torch.Tensor, torch.Tensor] | None:
+        """``(mean, var)`` of the observation normaliser, or None without one."""
+        m = self.module
+        if m.obs_mean is None or m.obs_var is None:
+            return None
+        return m.obs_mean, m.obs_var
+
     def encode(self, obs: np.ndarray | torch.Tensor) -> torch.Tensor:
-        """Observation batch as the network's float input, shape ``(batch, in_dim)``."""
-        x = torch.as_tensor(np.asarray(obs) if not isinstance(obs, torch.Tensor) else obs)
-        if isinstance(self.observation_space, spaces.Discrete):
-            return nn.functional.one_hot(
-                x.long() - int(self.observation_space.start), int(self.observation_space.n)
-            ).float()
-        return x.reshape(x.shape[0], -1).float()
+        """Observation batch as the network's float input."""
+        return self.encoder(obs, self.obs_stats())
 
-    def distribution(self, obs: np.ndarray | torch.Tensor) -> Distribution:
-        """The action distribution for each observation of the batch."""
-        out = self.module(self.encode(obs))
-        space = self.action_space
-        if isinstance(space, spaces.Discrete):
-            return Categorical(logits=out)
-        if isinstance(space, spaces.MultiDiscrete):
-            return MultiCategorical(out, [int(n) for n in space.nvec])
+    def dist_params(self, obs: np.ndarray | torch.Tensor) -> torch.Tensor:
+        """Distribution parameters per observation (logits, or ``[mean, log_std]``)."""
+        out: torch.Tensor = self.module(self.encode(obs))
         log_std = self.module.log_std
-        assert isinstance(log_std, torch.Tensor)
-        std = torch.exp(log_std).expand_as(out)
-        return Independent(Normal(out, std), 1)
+        if log_std is None:
+            return out
+        return torch.cat([out, log_std.expand_as(out)], -1)
 
-    def log_prob(
-        self, obs: np.ndarray | torch.Tensor, actions: np.ndarray | torch.Tensor
-    ) -> torch.Tensor:
-        """Log-probability of ``actions`` (in the action space's units) under the policy."""
-        dist = self.distribution(obs)
-        a = torch.as_tensor(
-            np.asarray(actions) if not isinstance(actions, torch.Tensor) else actions
-        )
+    def to_tensor(self, actions: np.ndarray | torch.Tensor) -> torch.Tensor:
+        """Actions in the space's units -> the head's form (indices from 0, or floats)."""
+        a = actions if isinstance(actions, torch.Tensor) else torch.from_numpy(np.asarray(actions))
         space = self.action_space
         if isinstance(space, spaces.Discrete):
-            a = a.long() - int(space.start)
-        elif isinstance(space, spaces.MultiDiscrete):
-            a = a.long() - torch.as_tensor(space.start)
-        else:
-            a = a.reshape(a.shape[0], -1).float()
-        return dist.log_prob(a)
+            return a.long() - int(space.start)
+        if isinstance(space, spaces.MultiDiscrete):
+            return a.long() - torch.as_tensor(space.start)
+        return a.reshape(a.shape[0], -1).float()
 
-    def act(self, obs: np.ndarray, *, deterministic: bool = False) -> np.ndarray:
-        """Sampled (or most likely, when ``deterministic``) actions as a NumPy batch."""
+    def to_actions(self, a: torch.Tensor) -> np.ndarray:
+        """The head's actions -> a NumPy batch in the space's units (Box actions clipped)."""
         space = self.action_space
-        check_batch(obs, self.observation_space)
-        with torch.no_grad():
-            dist = self.distribution(obs)
-            if deterministic:
-                a = dist.mode
-            elif isinstance(space, spaces.Box):
-                mean, std = dist.mean, dist.stddev
-                a = mean + std * torch.randn(mean.shape, generator=self._generator)
-            elif isinstance(space, spaces.Discrete):
-                probs = dist.probs  # type: ignore[attr-defined]
-                a = torch.multinomial(probs, 1, generator=self._generator)[:, 0]
-            else:
-                assert isinstance(dist, MultiCategorical)
-                a = torch.stack(
-                    [
-                        torch.multinomial(p.probs, 1, generator=self._generator)[:, 0]
-                        for p in dist.parts
-                    ],
-                    dim=-1,
-                )
         actions = a.numpy()
         if isinstance(space, spaces.Discrete):
             return (actions + int(space.start)).astype(space.dtype)
@@ -212,13 +206,28 @@ class TorchPolicy(Policy):
         actions = actions.reshape(len(actions), *space.shape)
         return np.asarray(np.clip(actions, space.low, space.high), dtype=space.dtype)
 
+    def log_prob(
+        self, obs: np.ndarray | torch.Tensor, actions: np.ndarray | torch.Tensor
+    ) -> torch.Tensor:
+        """Log-probability of ``actions`` (in the action space's units) under the policy."""
+        log_prob: torch.Tensor = self.head.log_prob(self.dist_params(obs), self.to_tensor(actions))
+        return log_prob
+
+    def act(self, obs: np.ndarray, *, deterministic: bool = False) -> np.ndarray:
+        """Sampled (or most likely, when ``deterministic``) actions as a NumPy batch."""
+        check_batch(obs, self.observation_space)
+        with torch.no_grad():
+            params = self.dist_params(obs)
+            a = (
+                self.head.mode(params)
+                if deterministic
+                else self.head.sample(params, self._generator)
+            )
+        return self.to_actions(a)
+
     def config(self) -> dict[str, Any]:
         """Architecture, for :func:`~apprentice.nn.policy.load_policy`."""
-        return {
-            "network": "mlp",
-            "hidden_sizes": list(self.hidden_sizes),
-            "activation": self.activation,
-        }
+        return {"architecture": self.architecture, "normalize_obs": self.normalize_obs}
 
     def tensors(self) -> dict[str, torch.Tensor]:
         """The module's state dict."""
@@ -234,14 +243,10 @@ def _load(
     policy = TorchPolicy(
         observation_space,
         action_space,
-        hidden_sizes=config.get("hidden_sizes", (64, 64)),
-        activation=config.get("activation", "tanh"),
+        architecture=config.get("architecture"),
+        normalize_obs=bool(config.get("normalize_obs", False)),
     )
-    try:
-        policy.module.load_state_dict(dict(tensors))
-    except RuntimeError as exc:
-        detail = " ".join(str(exc).split())[:300]
-        raise DataError(f"model.safetensors does not match config.json ({detail})") from exc
+    load_weights(policy.module, tensors)
     return policy
 
 

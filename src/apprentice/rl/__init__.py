@@ -1,0 +1,33 @@
+"""RL learners: PPO, A2C, TRPO, ACKTR and DQN on Gymnasium vector envs.
+
+All follow :class:`~apprentice.rl.learner.Learner`: ``learn(env, total_steps, *, reward_fn=None,
+callback=None) -> Policy``, with ``setup``/``collect``/``update`` callable one by one, and
+checkpoints that :func:`load_learner` resumes exactly.
+"""
+
+from apprentice.rl.a2c import A2C, A2CConfig
+from apprentice.rl.acktr import ACKTR, ACKTRConfig
+from apprentice.rl.common import RewardFn
+from apprentice.rl.dqn import DQN, DQNConfig
+from apprentice.rl.learner import LEARNERS, Learner, load_learner
+from apprentice.rl.onpolicy import OnPolicyConfig
+from apprentice.rl.ppo import PPO, PPOConfig
+from apprentice.rl.trpo import TRPO, TRPOConfig
+
+__all__ = [
+    "A2C",
+    "ACKTR",
+    "DQN",
+    "LEARNERS",
+    "PPO",
+    "TRPO",
+    "A2CConfig",
+    "ACKTRConfig",
+    "DQNConfig",
+    "Learner",
+    "OnPolicyConfig",
+    "PPOConfig",
+    "RewardFn",
+    "TRPOConfig",
+    "load_learner",
+]

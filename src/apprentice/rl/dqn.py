@@ -1,0 +1,439 @@
+"""Deep Q-learning (Mnih et al. 2015), optionally double (van Hasselt et al. 2016), off-policy.
+
+The learner keeps a replay buffer of transitions ``(s, a, r, s', terminated)`` and fits the
+Q-network to one-step TD targets computed with a slowly moving copy of itself, the target
+network ``Q'``:
+
+``y = r + gamma (1 - terminated) Q'(s', a*)``, with ``a* = argmax_a Q'(s', a)`` (DQN) or
+``a* = argmax_a Q(s', a)`` (double DQN, which chooses with the online net and evaluates with the
+target net to curb the max operator's overestimation),
+
+minimising ``mean(huber(Q(s, a) - y))`` (or the squared error) over uniform minibatches. A
+truncated episode is bootstrapped from its true final observation: only ``terminated`` zeroes the
+bootstrap. The target net follows the online net by Polyak averaging,
+``theta' <- tau theta + (1 - tau) theta'`` (``tau = 1`` is a hard copy), once every
+``target_update_interval`` env steps.
+
+Each ``collect`` takes ``train_freq`` vector steps with epsilon-greedy actions (uniformly random
+ones before ``learning_starts``; then epsilon decays linearly from ``exploration_initial_eps`` to
+``exploration_final_eps`` over the first ``exploration_fraction`` of the ``learn`` call) and adds
+the transitions to the buffer, with the rewards of ``reward_fn`` when one is given (computed
+once, at collection: a changing reward, as in AIRL, reaches only newer transitions). Each
+``update`` first applies the target updates due for the env steps just collected, then takes
+``gradient_steps`` minibatch steps, as Stable-Baselines3 does (its target updates run during
+collection, when the online net does not move).
+
+A step that reaches a terminal state exactly at a time limit (Gymnasium then reports both
+flags) is stored as terminated only.
+
+Vector envs in the ``NEXT_STEP`` autoreset mode (Gymnasium's default) and ``SAME_STEP`` are
+supported; see :mod:`apprentice.rl.common`.
+"""
+
+from __future__ import annotations
+
+import copy
+from dataclasses import dataclass
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import torch
+from gymnasium import spaces
+from gymnasium.vector import AutoresetMode, VectorEnv
+from torch import nn
+
+from apprentice.data.types import Transitions
+from apprentice.errors import UserError
+from apprentice.nn.networks import ACTIVATIONS
+from apprentice.nn.q_policy import QPolicy
+from apprentice.rl.common import EpisodeStats, RewardFn, autoreset_mode, call_reward_fn
+from apprentice.rl.learner import (
+    Learner,
+    generator_tensor,
+    load_optimizer_tensors,
+    optimizer_tensors,
+)
+from apprentice.rl.onpolicy import check_fields
+
+
+@dataclass(frozen=True, kw_only=True)
+class DQNConfig:
+    """DQN settings; the defaults learn CartPole-v1 in 5e4 steps (the rl-zoo's, on 4 env copies)."""
+
+    n_envs: int = 4
+    """Environment copies stepped together (when the learner makes the env from an id)."""
+    learning_rate: float = 2.3e-3
+    """Adam step size."""
+    buffer_size: int = 100_000
+    """Transitions the replay buffer holds; the oldest are overwritten first."""
+    learning_starts: int = 1000
+    """Env steps of uniformly random acting before the first gradient step."""
+    batch_size: int = 64
+    """Transitions per minibatch (drawn uniformly, with replacement, from the buffer)."""
+    gamma: float = 0.99
+    """Discount factor."""
+    train_freq: int = 64
+    """Vector steps per ``collect``, i.e. between updates (``train_freq * n_envs`` env steps)."""
+    gradient_steps: int = 128
+    """Minibatch steps per ``update``."""
+    target_update_interval: int = 10
+    """Env steps between target-network updates (summed over env copies)."""
+    tau: float = 1.0
+    """Polyak coefficient of each target update; 1.0 copies the online network."""
+    exploration_fraction: float = 0.16
+    """Fraction of each ``learn`` call over which epsilon decays linearly."""
+    exploration_initial_eps: float = 1.0
+    """Epsilon at the start of the decay."""
+    exploration_final_eps: float = 0.04
+    """Epsilon once the decay is over."""
+    double_dqn: bool = False
+    """Choose the bootstrap action with the online network and value it with the target network."""
+    huber: bool = True
+    """Huber (smooth L1, delta 1) TD loss; False uses the squared error."""
+    max_grad_norm: float = 10.0
+    """Gradients are clipped to this global norm (0 disables)."""
+    hidden_sizes: tuple[int, ...] = (256, 256)
+    """Hidden layer widths of the Q-network MLP (vector observations)."""
+    activation: str = "relu"
+    """MLP activation."""
+    threads: int = 0
+    """Torch threads while training; 0: one for MLPs (faster for small networks), torch's
+    default for CNNs."""
+
+    def __post_init__(self) -> None:
+        check_fields(
+            self,
+            positive=(
+                "n_envs",
+                "learning_rate",
+                "buffer_size",
+                "batch_size",
+                "train_freq",
+                "gradient_steps",
+                "target_update_interval",
+            ),
+            unit=(
+                "gamma",
+                "tau",
+                "exploration_fraction",
+                "exploration_initial_eps",
+                "exploration_final_eps",
+            ),
+            nonnegative=("learning_starts", "max_grad_norm", "threads"),
+        )
+        if self.tau == 0:
+            raise UserError("DQNConfig.tau must be in (0, 1]; 0 would never update the target")
+        if self.activation not in ACTIVATIONS:
+            raise UserError(f"activation: {self.activation!r} is not one of {sorted(ACTIVATIONS)}")
+        if not self.hidden_sizes or any(h < 1 for h in self.hidden_sizes):
+            raise UserError(f"hidden_sizes: {self.hidden_sizes} must be positive widths")
+
+
+# -- the loss ---------------------------------------------------------------------------------
+def td_targets(
+    rewards: torch.Tensor,
+    terminated: torch.Tensor,
+    next_q_target: torch.Tensor,
+    next_q_online: torch.Tensor | None,
+    gamma: float,
+    double: bool,
+) -> torch.Tensor:
+    """One-step TD targets ``y = r + gamma (1 - terminated) Q'(s', a*)``, shape ``(batch,)``.
+
+    Args:
+        rewards: ``r``, shape ``(batch,)``.
+        terminated: 1 (or True) where ``s'`` is terminal, shape ``(batch,)``.
+        next_q_target: ``Q'(s', .)`` from the target network, shape ``(batch, n_actions)``.
+        next_q_online: ``Q(s', .)`` from the online network, shape ``(batch, n_actions)``;
+            needed only when ``double``.
+        gamma: discount factor.
+        double: ``a* = argmax_a Q(s', a)`` (double DQN) instead of ``argmax_a Q'(s', a)``.
+    """
+    if double:
+        if next_q_online is None:
+            raise ValueError("double DQN targets need next_q_online")
+        best = next_q_online.argmax(-1, keepdim=True)
+        next_value = next_q_target.gather(-1, best)[:, 0]
+    else:
+        next_value = next_q_target.max(-1).values
+    return rewards + gamma * (1.0 - terminated.to(rewards.dtype)) * next_value
+
+
+def td_loss(q_taken: torch.Tensor, targets: torch.Tensor, huber: bool) -> torch.Tensor:
+    """``mean(huber(Q(s, a) - y))`` with delta 1, or ``mean((Q(s, a) - y)^2)``.
+
+    ``huber(d) = d^2 / 2`` for ``|d| <= 1`` and ``|d| - 1/2`` beyond.
+    """
+    if huber:
+        return nn.functional.smooth_l1_loss(q_taken, targets)
+    return nn.functional.mse_loss(q_taken, targets)
+
+
+def polyak(target: nn.Module, online: nn.Module, tau: float) -> None:
+    """``theta' <- tau theta + (1 - tau) theta'`` over parameters and float buffers."""
+    with torch.no_grad():
+        for t, o in zip(target.state_dict().values(), online.state_dict().values(), strict=True):
+            if tau >= 1.0 or not t.is_floating_point():
+                t.copy_(o)
+            else:
+                t.lerp_(o, tau)
+
+
+def linear_epsilon(config: DQNConfig, progress: float) -> float:
+    """Epsilon at ``progress`` (fraction of the learn call): a line, then flat at the final value."""
+    frac = config.exploration_fraction
+    done = 1.0 if frac == 0 else min(1.0, progress / frac)
+    start, end = config.exploration_initial_eps, config.exploration_final_eps
+    return end if done >= 1.0 else start + (end - start) * done
+
+
+# -- data ---------------------------------------------------------------------------------------
+class ReplayBuffer:
+    """A circular buffer of transitions in preallocated NumPy arrays."""
+
+    FIELDS = ("obs", "actions", "rewards", "next_obs", "terminated")
+
+    def __init__(self, capacity: int, observation_space: gym.Space[Any]) -> None:
+        shape = tuple(observation_space.shape or ())
+        dtype = observation_space.dtype or np.float32
+        self.capacity = capacity
+        self.obs = np.zeros((capacity, *shape), dtype=dtype)
+        self.next_obs = np.zeros((capacity, *shape), dtype=dtype)
+        self.actions = np.zeros(capacity, dtype=np.int64)
+        self.rewards = np.zeros(capacity, dtype=np.float32)
+        self.terminated = np.zeros(capacity, dtype=bool)
+        self.pos = 0
+        """Index the next transition is written to."""
+        self.size = 0
+        """Transitions held (at most ``capacity``)."""
+
+    def add(self, batch: Transitions) -> None:
+        """Append ``batch`` (which must carry rewards), overwriting the oldest rows once full."""
+        if batch.rewards is None:
+            raise ValueError("replay buffer: transitions without rewards")
+        n = len(batch)
+        if n == 0:
+            return
+        idx = (self.pos + np.arange(n)) % self.capacity
+        if n > self.capacity:  # only the newest ``capacity`` survive
+            idx, keep = idx[-self.capacity :], slice(n - self.capacity, n)
+        else:
+            keep = slice(0, n)
+        for name in self.FIELDS:
+            getattr(self, name)[idx] = getattr(batch, name)[keep]
+        self.pos = int((self.pos + n) % self.capacity)
+        self.size = min(self.capacity, self.size + n)
+
+    def sample(self, batch_size: int, generator: torch.Generator) -> dict[str, np.ndarray]:
+        """A uniform minibatch (with replacement) of the stored transitions."""
+        idx = torch.randint(self.size, (batch_size,), generator=generator).numpy()
+        return {name: getattr(self, name)[idx] for name in self.FIELDS}
+
+    def tensors(self, prefix: str) -> dict[str, torch.Tensor]:
+        """The stored rows of every field (row ``i`` is slot ``i``)."""
+        return {
+            f"{prefix}.{name}": torch.from_numpy(getattr(self, name)[: self.size].copy())
+            for name in self.FIELDS
+        }
+
+    def load(self, tensors: dict[str, torch.Tensor], prefix: str) -> None:
+        """Restore the rows of :meth:`tensors`; the write position follows them until set."""
+        sizes = {len(tensors[f"{prefix}.{name}"]) for name in self.FIELDS}
+        if len(sizes) != 1 or (size := sizes.pop()) > self.capacity:
+            raise ValueError(f"replay buffer rows {sizes} do not fit a buffer of {self.capacity}")
+        for name in self.FIELDS:
+            getattr(self, name)[:size] = tensors[f"{prefix}.{name}"].numpy()
+        self.size, self.pos = size, size % self.capacity
+
+
+# -- the learner --------------------------------------------------------------------------------
+class DQN(Learner):
+    """DQN and double DQN for ``Discrete`` actions; MLP or CNN Q-networks."""
+
+    algo = "dqn"
+    config_class = DQNConfig
+    config: DQNConfig
+    _policy: QPolicy | None
+
+    def _build(self, observation_space: gym.Space[Any], action_space: gym.Space[Any]) -> None:
+        cfg = self.config
+        if not isinstance(action_space, spaces.Discrete):
+            raise UserError(
+                f"DQN needs a Discrete action space, got {action_space}; use PPO for "
+                f"{type(action_space).__name__} actions"
+            )
+        policy = QPolicy(
+            observation_space,
+            action_space,
+            hidden_sizes=cfg.hidden_sizes,
+            activation=cfg.activation,
+            seed=self.seed,
+        )
+        policy.seed(self.seed + 1)  # exploration independent of self.rng (also seeded by seed)
+        self._policy = policy
+        self.target_net = copy.deepcopy(policy.module).requires_grad_(False)
+        self.optimizer = torch.optim.Adam(
+            policy.module.parameters(), lr=cfg.learning_rate, fused=True
+        )
+        self.generator = torch.Generator().manual_seed(self.seed + 2)
+        """Draws replay minibatches."""
+        self.buffer = ReplayBuffer(cfg.buffer_size, observation_space)
+        self.target_steps = 0
+        """``env_steps`` up to which target updates have been applied."""
+        self.gradient_steps = 0
+        """Gradient steps taken so far."""
+
+    @property
+    def q_policy(self) -> QPolicy:
+        """The policy, typed."""
+        if self._policy is None:
+            raise UserError("DQN has no policy yet; call learn() or setup(env) first")
+        return self._policy
+
+    def _start(self, env: VectorEnv) -> None:
+        self.same_step = autoreset_mode(env) == AutoresetMode.SAME_STEP
+        self._obs, _ = env.reset(seed=int(self.rng.integers(2**31)))
+        self._prev_done = np.zeros(env.num_envs, dtype=bool)
+        self._stats = EpisodeStats(env.num_envs)
+
+    @property
+    def epsilon(self) -> float:
+        """Exploration rate now: 1 before ``learning_starts``, then the linear schedule."""
+        if self.env_steps < self.config.learning_starts:
+            return 1.0
+        return linear_epsilon(self.config, self.progress)
+
+    def collect(self, reward_fn: RewardFn | None = None) -> Transitions:
+        """``train_freq`` epsilon-greedy vector steps, added to the replay buffer and returned."""
+        if self.env is None:
+            raise UserError("DQN.collect: call setup(env) first")
+        env, policy, n_steps = self.env, self.q_policy, self.config.train_freq
+        n = env.num_envs
+        obs_buf = np.empty((n_steps, *self._obs.shape), dtype=self._obs.dtype)
+        next_buf = np.empty_like(obs_buf)
+        actions = np.empty((n_steps, n), dtype=np.int64)
+        rewards = np.empty((n_steps, n), dtype=np.float32)
+        terminated = np.empty((n_steps, n), dtype=bool)
+        truncated = np.empty((n_steps, n), dtype=bool)
+        valid = np.empty((n_steps, n), dtype=bool)
+        obs, prev_done = self._obs, self._prev_done
+        for t in range(n_steps):
+            obs_buf[t] = obs
+            actions[t] = policy.epsilon_greedy(obs, self.epsilon)
+            obs, r, term, trunc, info = env.step(actions[t])
+            done = term | trunc
+            next_buf[t] = obs
+            if self.same_step and done.any():
+                ended = np.flatnonzero(done)
+                next_buf[t, ended] = np.stack(info["final_obs"][ended])
+            step_valid = np.ones(n, dtype=bool) if self.same_step else ~prev_done
+            rewards[t], terminated[t], truncated[t], valid[t] = r, term, trunc, step_valid
+            self._stats.step(r, done, step_valid)
+            self.env_steps += n
+            prev_done = done
+        self._obs, self._prev_done = obs, prev_done
+        self.episode_stats = self._stats.pop()
+        obs_v, next_v, term_v = obs_buf[valid], next_buf[valid], terminated[valid]
+        act_v = actions[valid]
+        if reward_fn is not None:
+            rewards_v = call_reward_fn(reward_fn, obs_v, act_v, next_v, term_v)
+        else:
+            rewards_v = rewards[valid]
+        batch = Transitions(
+            obs=obs_v,
+            actions=act_v,
+            next_obs=next_v,
+            terminated=term_v,
+            truncated=truncated[valid] & ~term_v,  # a terminal state is terminal, limit or not
+            rewards=rewards_v,
+        )
+        self.buffer.add(batch)
+        return batch
+
+    def update(self, batch: Transitions) -> dict[str, float]:
+        """Due target updates, then ``gradient_steps`` TD steps once ``learning_starts`` is reached.
+
+        ``batch`` is already in the replay buffer (``collect`` put it there); minibatches are
+        drawn from the whole buffer.
+        """
+        cfg, policy = self.config, self.q_policy
+        due = self.env_steps // cfg.target_update_interval - (
+            self.target_steps // cfg.target_update_interval
+        )
+        if due > 0:  # ``due`` Polyak steps towards a fixed online net, in closed form
+            polyak(self.target_net, policy.module, 1.0 - (1.0 - cfg.tau) ** due)
+        self.target_steps = self.env_steps
+        out = {"epsilon": self.epsilon, "buffer_size": float(self.buffer.size)}
+        if self.env_steps <= cfg.learning_starts or self.buffer.size == 0:
+            return out
+        params = list(policy.module.parameters())
+        losses, qs = [], []
+        for _ in range(cfg.gradient_steps):
+            mb = self.buffer.sample(cfg.batch_size, self.generator)
+            with torch.no_grad():
+                next_q_target = self.target_net(policy.encode(mb["next_obs"]))
+                next_q_online = policy.q_values(mb["next_obs"]) if cfg.double_dqn else None
+                targets = td_targets(
+                    torch.from_numpy(mb["rewards"]),
+                    torch.from_numpy(mb["terminated"]),
+                    next_q_target,
+                    next_q_online,
+                    cfg.gamma,
+                    cfg.double_dqn,
+                )
+            actions = torch.from_numpy(mb["actions"] - policy.start)
+            q_taken = policy.q_values(mb["obs"]).gather(1, actions[:, None])[:, 0]
+            loss = td_loss(q_taken, targets, cfg.huber)
+            self.optimizer.zero_grad(set_to_none=True)
+            loss.backward()  # type: ignore[no-untyped-call]
+            if cfg.max_grad_norm > 0:
+                nn.utils.clip_grad_norm_(params, cfg.max_grad_norm, foreach=True)
+            self.optimizer.step()
+            losses.append(loss.item())
+            qs.append(float(q_taken.detach().mean()))
+        self.gradient_steps += cfg.gradient_steps
+        out.update(
+            loss=float(np.mean(losses)), q_mean=float(np.mean(qs)), gradient_steps=len(losses)
+        )
+        return out
+
+    # -- checkpoint state ----------------------------------------------------------------------
+    def state_tensors(self) -> dict[str, torch.Tensor]:
+        """Target network, Adam state, generators and the replay buffer's stored rows."""
+        out = {f"target.{k}": v for k, v in self.target_net.state_dict().items()}
+        out.update(optimizer_tensors(self.optimizer, "optimizer"))
+        out["generator.update"] = generator_tensor(self.generator)
+        out.update(self.buffer.tensors("buffer"))
+        return out
+
+    def load_state_tensors(self, tensors: dict[str, torch.Tensor]) -> None:
+        """Restore :meth:`state_tensors`."""
+        self.target_net.load_state_dict(
+            {k[len("target.") :]: v for k, v in tensors.items() if k.startswith("target.")}
+        )
+        load_optimizer_tensors(self.optimizer, tensors, "optimizer")
+        self.generator.set_state(tensors["generator.update"])
+        self.buffer.load(tensors, "buffer")
+
+    def state_json(self) -> dict[str, Any]:
+        """Buffer position and size, counters and the exploration generator's state."""
+        return {
+            "buffer_pos": self.buffer.pos,
+            "buffer_size": self.buffer.size,
+            "target_steps": self.target_steps,
+            "gradient_steps": self.gradient_steps,
+            "exploration_rng": self.q_policy.rng.bit_generator.state,
+        }
+
+    def load_state_json(self, state: dict[str, Any]) -> None:
+        """Restore :meth:`state_json` (after :meth:`load_state_tensors`)."""
+        pos, size = int(state["buffer_pos"]), int(state["buffer_size"])
+        if size != self.buffer.size or not 0 <= pos < self.buffer.capacity:
+            raise ValueError(
+                f"replay buffer of {self.buffer.size} rows, but position {pos} and size {size}"
+            )
+        self.buffer.pos = pos
+        self.target_steps = int(state["target_steps"])
+        self.gradient_steps = int(state["gradient_steps"])
+        self.q_policy.rng.bit_generator.state = state["exploration_rng"]

@@ -1,0 +1,204 @@
+"""Training an expert into a folder: what ``apprentice expert train`` calls.
+
+The folder ``out`` holds::
+
+    out/policy/      the trained policy (load_policy, or --expert out in demos collect)
+    out/checkpoint/  the learner (load_learner), rewritten every checkpoint_every steps
+    out/runs/        TensorBoard events
+    out/train.json   config, steps, wall time and the final evaluation
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+import json
+import time
+import typing
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from apprentice.errors import UserError
+from apprentice.rl.learner import LEARNERS, Learner, load_learner
+
+DEFAULT_STEPS = 100_000
+
+
+def learner_class(algo: str) -> type[Learner]:
+    """The learner class for an algorithm name."""
+    import apprentice.rl  # noqa: F401 - registers every algorithm
+
+    if algo not in LEARNERS:
+        raise UserError(f"unknown algorithm {algo!r}; choose one of {', '.join(sorted(LEARNERS))}")
+    return LEARNERS[algo]
+
+
+def parse_overrides(config_class: type[Any], items: Sequence[str]) -> dict[str, Any]:
+    """``["field=value", ...]`` -> typed keyword arguments for ``config_class``."""
+    hints = typing.get_type_hints(config_class)
+    names = {f.name for f in dataclasses.fields(config_class)}
+    out: dict[str, Any] = {}
+    for item in items:
+        key, sep, text = item.partition("=")
+        key = key.strip().replace("-", "_")
+        if not sep:
+            raise UserError(f"--set {item!r}: write FIELD=VALUE, e.g. --set learning_rate=3e-4")
+        if key not in names:
+            raise UserError(
+                f"--set {item!r}: {config_class.__name__} has no field {key!r}; "
+                f"fields: {', '.join(sorted(names))}"
+            )
+        out[key] = _convert(hints[key], text.strip(), item)
+    return out
+
+
+def _convert(hint: Any, text: str, item: str) -> Any:
+    try:
+        if hint is bool:
+            if text.lower() not in ("true", "false", "1", "0", "yes", "no"):
+                raise ValueError(text)
+            return text.lower() in ("true", "1", "yes")
+        if hint is int:
+            return int(float(text)) if "e" in text.lower() else int(text)
+        if hint is float:
+            return float(text)
+        if typing.get_origin(hint) is tuple:
+            return tuple(int(v) for v in text.replace(",", " ").split())
+        return text
+    except ValueError:
+        raise UserError(
+            f"--set {item!r}: {text!r} is not a valid {getattr(hint, '__name__', hint)}"
+        ) from None
+
+
+def describe_config(algo: str) -> list[tuple[str, str, str]]:
+    """``(field, default, help)`` for each field of an algorithm's config."""
+    import ast
+    import inspect
+
+    cls = learner_class(algo).config_class
+    docs: dict[str, str] = {}
+    for klass in reversed(cls.__mro__):
+        try:
+            tree = ast.parse(inspect.getsource(klass))
+        except (OSError, TypeError):
+            continue
+        body = tree.body[0].body if tree.body and isinstance(tree.body[0], ast.ClassDef) else []
+        for node, nxt in itertools.pairwise(body):
+            if (
+                isinstance(node, ast.AnnAssign)
+                and isinstance(node.target, ast.Name)
+                and isinstance(nxt, ast.Expr)
+                and isinstance(nxt.value, ast.Constant)
+            ):
+                docs[node.target.id] = " ".join(str(nxt.value.value).split())
+    default = cls()
+    return [
+        (f.name, repr(getattr(default, f.name)), docs.get(f.name, ""))
+        for f in dataclasses.fields(cls)
+    ]
+
+
+def train_expert(
+    env_id: str,
+    out: str | Path,
+    *,
+    algo: str = "ppo",
+    steps: int = DEFAULT_STEPS,
+    seed: int = 0,
+    overrides: Sequence[str] = (),
+    resume: bool = False,
+    overwrite: bool = False,
+    checkpoint_every: int = 50_000,
+    eval_episodes: int = 20,
+    progress: bool = True,
+) -> dict[str, Any]:
+    """Train ``algo`` on ``env_id`` for ``steps`` env steps into folder ``out``; return a summary.
+
+    With ``resume``, ``out/checkpoint`` is loaded and its interrupted run finished (``algo``,
+    ``steps`` and ``overrides`` then come from the checkpoint).
+    """
+    from apprentice.envs import make_vec
+    from apprentice.eval import evaluate
+
+    folder = Path(out)
+    ckpt = folder / "checkpoint"
+    if resume:
+        if overrides:
+            raise UserError("--resume continues a run with its saved config; drop --set")
+        learner = load_learner(ckpt)
+    else:
+        if folder.exists() and any(folder.iterdir()) and not overwrite:
+            raise UserError(
+                f"{folder}: already exists; choose another --out, pass --overwrite, "
+                "or --resume to finish the run saved there"
+            )
+        if (
+            folder.exists()
+            and any(folder.iterdir())
+            and not (folder / "train.json").is_file()
+            and not ckpt.is_dir()
+        ):
+            raise UserError(f"{folder}: exists and was not written by expert train; not replaced")
+        if steps < 1 or checkpoint_every < 1 or eval_episodes < 1:
+            raise UserError("steps, checkpoint_every and eval_episodes must be at least 1")
+        cls = learner_class(algo)
+        try:
+            config = cls.config_class(**parse_overrides(cls.config_class, overrides))
+        except TypeError as exc:
+            raise UserError(f"--set: {exc}") from exc
+        learner = cls(config, seed=seed)
+    n_envs = int(getattr(learner.config, "n_envs", 1))
+    env = make_vec(env_id, n_envs)
+    eval_env = make_vec(env_id, min(n_envs, eval_episodes))
+    folder.mkdir(parents=True, exist_ok=True)
+    next_save = [learner.env_steps + checkpoint_every]
+
+    def save_periodically(lrn: Learner, metrics: dict[str, float]) -> None:
+        if lrn.env_steps >= next_save[0]:
+            lrn.save(ckpt, overwrite=True)
+            next_save[0] = lrn.env_steps + checkpoint_every
+
+    log_dir = folder / "runs" / time.strftime(f"{learner.algo}-%Y%m%d-%H%M%S")
+    steps0, start = learner.env_steps, time.perf_counter()
+    try:
+        if resume:
+            learner.resume(env, callback=save_periodically, log_dir=log_dir, progress=progress)
+        else:
+            learner.learn(
+                env, steps, callback=save_periodically, log_dir=log_dir, progress=progress
+            )
+        train_s = time.perf_counter() - start
+        learner.save(ckpt, overwrite=True)
+        learner.policy.save(folder / "policy", overwrite=True)
+        result = evaluate(
+            learner.policy,
+            eval_env,
+            eval_episodes,
+            seed=seed + 1,
+            deterministic=True,
+            progress=progress,
+        )
+    finally:
+        env.close()
+        eval_env.close()
+    summary = {
+        "env_id": env_id,
+        "algo": learner.algo,
+        "config": dataclasses.asdict(learner.config),
+        "seed": learner.seed,
+        "env_steps": learner.env_steps,
+        "train_s": train_s,
+        "steps_per_second": (learner.env_steps - steps0) / max(train_s, 1e-9),
+        "eval": {
+            "episodes": result.n_episodes,
+            "mean_return": result.mean_return,
+            "std_return": result.std_return,
+            "deterministic": True,
+        },
+        "policy": str(folder / "policy"),
+        "checkpoint": str(ckpt),
+    }
+    (folder / "train.json").write_text(json.dumps(summary, indent=2) + "\n")
+    return summary
