@@ -93,6 +93,7 @@ def eval_sb3(model: Any, seed: int) -> float:
 
 def run_apprentice(algo: str, steps: int, seed: int, eval_every: int) -> dict[str, Any]:
     learner = LEARNERS[algo](seed=seed)
+    learner.setup(ENV_ID)  # build networks and optimizers outside the clock, as for the peer
     clock = Clock(eval_every, lambda: eval_apprentice(learner.policy, seed + 1000))
     learner.learn(
         ENV_ID, steps, callback=lambda lrn, m: clock.maybe_eval(lrn.env_steps), progress=False

@@ -150,7 +150,7 @@ def collect(
 
     Args:
         policy: maps a batch of observations to a batch of actions (``act(obs, deterministic=)``).
-            If it has a ``seed`` method it is called with ``seed``.
+            If it has a ``seed`` method it is called with ``seed`` (when sampling).
         env: a vector env, or a single env (wrapped in a one-copy :class:`SyncVectorEnv`).
             The env is reset here and not closed.
         n_episodes: collect exactly this many episodes. Copy ``i`` of an ``N``-copy vector env
@@ -158,7 +158,8 @@ def collect(
             short episodes are not over-represented as they would be by taking the first to finish.
         n_steps: collect episodes until they hold at least this many steps in all; an episode
             still running then is dropped. Give exactly one of ``n_episodes`` and ``n_steps``.
-        seed: seeds ``env.reset`` (copy ``i`` gets ``seed + i``) and the policy.
+        seed: seeds ``env.reset`` (copy ``i`` gets ``seed + i``) and, unless ``deterministic``,
+            the policy's sampling.
         deterministic: passed to ``policy.act``.
         record_infos: keep each step's ``info`` dict in ``Trajectory.infos``.
         progress: show a progress bar.
@@ -195,8 +196,10 @@ def collect(
                 "(gymnasium.wrappers.FlattenObservation / the vector version)"
             )
 
-    if seed is not None and hasattr(policy, "seed"):
-        policy.seed(seed)
+    if seed is not None and not deterministic and hasattr(policy, "seed"):
+        policy.seed(
+            seed
+        )  # not when acting deterministically: a learner evaluated mid-run keeps its stream
     obs, _ = venv.reset(seed=seed)
 
     if n_episodes is not None:

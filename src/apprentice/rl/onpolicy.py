@@ -6,7 +6,6 @@ Each algorithm subclasses :class:`OnPolicyLearner` and writes only its optimizer
 
 from __future__ import annotations
 
-from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -247,17 +246,6 @@ class OnPolicyLearner(Learner):
         module.obs_mean.copy_(torch.from_numpy(self.obs_rms.mean))  # type: ignore[operator]
         module.obs_var.copy_(torch.from_numpy(self.obs_rms.var))  # type: ignore[operator]
         self._pending_obs = None
-
-    def clip_and_step(
-        self, optimizer: torch.optim.Optimizer, params: Sequence[torch.Tensor]
-    ) -> float:
-        """Clip gradients to ``max_grad_norm`` and step; return the gradient norm before clipping."""
-        if self.config.max_grad_norm > 0:
-            norm = float(nn.utils.clip_grad_norm_(params, self.config.max_grad_norm, foreach=True))
-        else:
-            norm = float("nan")
-        optimizer.step()
-        return norm
 
     # -- checkpoint state ------------------------------------------------------------------
     def state_tensors(self) -> dict[str, torch.Tensor]:

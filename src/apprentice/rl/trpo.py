@@ -28,7 +28,7 @@ import torch
 from torch import nn
 
 from apprentice.errors import UserError
-from apprentice.rl.common import Rollout, standardize
+from apprentice.rl.common import FlatParams, Rollout, standardize
 from apprentice.rl.onpolicy import OnPolicyConfig, OnPolicyLearner, check_fields
 
 
@@ -204,9 +204,10 @@ class TRPO(OnPolicyLearner):
 
     def _make_optimizers(self) -> None:
         """Adam for the critic only; the policy moves by :func:`trust_region_step`."""
+        self.flat = FlatParams(list(self.value_net.parameters()))
         self.optimizers = {
             "critic": torch.optim.Adam(
-                self.value_net.parameters(), lr=self.config.learning_rate, eps=1e-5
+                [self.flat.param], lr=self.config.learning_rate, eps=1e-5, fused=True
             )
         }
 
@@ -251,16 +252,13 @@ class TRPO(OnPolicyLearner):
 
         lr = self.set_lr()
         opt = self.optimizers["critic"]
-        critic_params = list(self.value_net.parameters())
         n, value_loss, steps = len(obs), 0.0, 0
         for _ in range(cfg.n_critic_updates):
             order = torch.randperm(n, generator=self.generator)
             for start in range(0, n, cfg.critic_batch_size):
                 idx = order[start : start + cfg.critic_batch_size]
                 loss = (self.values(obs[idx]) - returns[idx]).pow(2).mean()
-                opt.zero_grad(set_to_none=True)
-                torch.autograd.backward(loss)
-                self.clip_and_step(opt, critic_params)
+                self.step(loss, opt)
                 value_loss += loss.item()
                 steps += 1
         return {
