@@ -615,11 +615,56 @@ def test_expert_train_collect_resume(tmp_path: Path) -> None:
             cwd=tmp_path,
         )
     )
-    # a second train into it needs --overwrite; --resume finishes the saved run (already done)
-    assert_user_error(run_cli(*args, cwd=tmp_path))
-    resumed = ok(run_cli(*args, "--resume", "--eval-episodes", "3", cwd=tmp_path))
-    assert "a2c on CartPole-v1:" in resumed.stdout
-    assert read_json(run / "train.json")["env_steps"] == summary["env_steps"]
+    # a second train into it needs --overwrite; a finished run has nothing to resume
+    assert "--overwrite" in assert_user_error(run_cli(*args, cwd=tmp_path))
+    resume = ["expert", "train", "CartPole-v1", "--out", run, "--resume"]
+    assert "finished" in assert_user_error(run_cli(*resume, cwd=tmp_path))
+    # --overwrite replaces the whole run, not a mix of old and new
+    ok(
+        run_cli(
+            *args[:3],
+            "--algo",
+            "ppo",
+            "--steps",
+            "1024",
+            "--out",
+            run,
+            "--overwrite",
+            "--set",
+            "n_envs=4",
+            "--eval-episodes",
+            "2",
+            cwd=tmp_path,
+        )
+    )
+    assert read_json(run / "train.json")["algo"] == "ppo"
+    assert read_json(run / "checkpoint" / "learner.json")["algo"] == "ppo"
+    assert read_json(run / "policy" / "config.json")["kind"] == "torch"
+
+
+def test_expert_train_resumes_an_interrupted_run(tmp_path: Path) -> None:
+    from apprentice.rl import A2C, A2CConfig
+
+    run = tmp_path / "run"
+    learner = A2C(A2CConfig(n_envs=4), seed=3)
+
+    def interrupt(lrn: A2C, metrics: dict[str, float]) -> bool:
+        if lrn.env_steps < 1000:
+            return True
+        lrn.save(run / "checkpoint")  # what --checkpoint-every leaves behind, mid-run
+        return False
+
+    learner.learn("CartPole-v1", 4000, callback=interrupt, progress=False)
+    saved = read_json(run / "checkpoint" / "learner.json")
+    assert 1000 <= saved["env_steps"] < 4000 and saved["span"] == [0, 4000]
+    base = ["expert", "train", "CartPole-v1", "--out", run, "--resume"]
+    assert "--algo" in assert_user_error(run_cli(*base, "--algo", "ppo", cwd=tmp_path))
+    assert "--steps" in assert_user_error(run_cli(*base, "--steps", "10", cwd=tmp_path))
+    ok(run_cli(*base, "--eval-episodes", "2", cwd=tmp_path))
+    summary = read_json(run / "train.json")
+    assert summary["algo"] == "a2c" and summary["seed"] == 3
+    assert 4000 <= summary["env_steps"] < 4000 + 4 * 8
+    assert read_json(run / "checkpoint" / "learner.json")["span"] is None  # finished
 
 
 def test_expert_config_lists_fields(tmp_path: Path) -> None:
@@ -635,14 +680,15 @@ def _check_quickstart(proc: subprocess.CompletedProcess[str], out: Path) -> None
     ok(proc)
     assert re.search(r"^│ random\s+│", proc.stdout, re.MULTILINE), proc.stdout
     assert re.search(r"^│ expert\b", proc.stdout, re.MULTILINE), proc.stdout
-    assert "demonstrations: 10 episodes, 5000 steps" in proc.stdout
+    match = re.search(r"demonstrations: 10 episodes, (\d+) steps", proc.stdout)
+    assert match is not None and int(match.group(1)) >= 4750, proc.stdout  # a PPO expert
 
     results = read_json(out / "results.json")
     rows = {row["policy"].split()[0]: row for row in results["rows"]}
     assert set(rows) == {"random", "expert"}
     assert rows["random"]["normalized"] == 0.0
     assert rows["expert"]["normalized"] == 1.0
-    assert rows["expert"]["return"] == 500.0
+    assert rows["expert"]["return"] >= 475.0  # PPO trained by the quickstart
     assert rows["random"]["return"] < rows["expert"]["return"]
     assert results["demos"]["episodes"] == 10
 

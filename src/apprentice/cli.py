@@ -322,8 +322,12 @@ expert_app = typer.Typer(
 def expert_train(
     env: Annotated[str, typer.Argument(help="Gymnasium environment id, e.g. CartPole-v1.")],
     out: Annotated[Path, typer.Option(help="Folder for policy/, checkpoint/, runs/, train.json.")],
-    algo: Annotated[str, typer.Option(help="ppo, trpo, a2c, acktr or dqn.")] = "ppo",
-    steps: Annotated[int, typer.Option(min=1, help="Environment steps to train for.")] = 100_000,
+    algo: Annotated[
+        str | None, typer.Option(help="ppo, trpo, a2c, acktr or dqn [default: ppo].")
+    ] = None,
+    steps: Annotated[
+        int | None, typer.Option(min=1, help="Environment steps to train for [default: 100000].")
+    ] = None,
     set_: Annotated[
         list[str] | None,
         typer.Option(
@@ -332,11 +336,15 @@ def expert_train(
             "`apprentice expert config ALGO` lists them.",
         ),
     ] = None,
-    seed: Seed = 0,
+    seed: Annotated[
+        int | None, typer.Option(help="Seed of everything random [default: 0].")
+    ] = None,
     resume: Annotated[
         bool, typer.Option(help="Finish the interrupted run whose checkpoint is in --out.")
     ] = False,
-    overwrite: Annotated[bool, typer.Option(help="Replace a run already in --out.")] = False,
+    overwrite: Annotated[
+        bool, typer.Option(help="Replace a run already in --out (removed when training starts).")
+    ] = False,
     checkpoint_every: Annotated[
         int, typer.Option(min=1, help="Save a resumable checkpoint every this many steps.")
     ] = 50_000,
@@ -350,19 +358,27 @@ def expert_train(
     _check_json(json_out)
     from apprentice.rl.train import train_expert
 
-    summary = train_expert(
-        env,
-        out,
-        algo=algo,
-        steps=steps,
-        seed=seed,
-        overrides=set_ or (),
-        resume=resume,
-        overwrite=overwrite,
-        checkpoint_every=checkpoint_every,
-        eval_episodes=eval_episodes,
-        progress=not quiet,
-    )
+    try:
+        summary = train_expert(
+            env,
+            out,
+            algo=algo,
+            steps=steps,
+            seed=seed,
+            overrides=set_ or (),
+            resume=resume,
+            overwrite=overwrite,
+            checkpoint_every=checkpoint_every,
+            eval_episodes=eval_episodes,
+            progress=not quiet,
+        )
+    except KeyboardInterrupt:
+        if (out / "checkpoint" / "learner.json").is_file():
+            err_console.print(
+                f"interrupted; the run continues from its last checkpoint with "
+                f"`apprentice expert train {env} --out {out} --resume`"
+            )
+        raise
     ev = summary["eval"]
     console.print(
         f"{summary['algo']} on {env}: {summary['env_steps']} steps in {summary['train_s']:.1f} s "

@@ -1,3 +1,5 @@
+import dataclasses
+
 import numpy as np
 import pytest
 import torch
@@ -332,3 +334,51 @@ def test_schedules_and_target_kl():
     assert [m["gradient_steps"] for m in logged[:-1]] == [4, 4, 4]
     # ...except when the step size is 0 and the policy cannot move: all 10 epochs
     assert logged[-1]["gradient_steps"] == 40 and logged[-1]["approx_kl"] == 0.0
+
+
+def test_collect_and_update_called_directly_use_the_initial_schedule_values():
+    # an adversarial trainer drives collect/update itself: outside learn() the linear schedules
+    # must not read as finished (lr 0, clip 0), or the policy would never move
+    learner = PPO(SMALL, seed=0)
+    learner.setup("CartPole-v1")
+    before = [p.detach().clone() for p in learner.policy_module.parameters()]
+    metrics = learner.update(learner.collect())
+    assert metrics["learning_rate"] == SMALL.learning_rate
+    assert metrics["clip_range"] == SMALL.clip_range
+    after = list(learner.policy_module.parameters())
+    assert any(not torch.equal(a, b) for a, b in zip(before, after, strict=True))
+
+
+def test_setup_with_the_attached_env_continues_its_episodes():
+    env = make_vec("CartPole-v1", 4)
+    learner = PPO(SMALL, seed=0)
+    learner.setup(env)
+    learner.collect()
+    obs = learner.collector.obs.copy()
+    learner.setup(env)  # same env: no reset
+    np.testing.assert_array_equal(learner.collector.obs, obs)
+
+
+def test_replaced_parameters_are_a_clear_error_not_a_silent_stall():
+    import copy
+
+    learner = PPO(SMALL, seed=0)
+    learner.setup("CartPole-v1")
+    clone = copy.deepcopy(learner)
+    with pytest.raises(UserError, match="no longer share"):
+        clone.update(clone.collect())
+
+
+def test_training_runs_on_the_configured_threads():
+    seen = []
+    learner = PPO(dataclasses.replace(SMALL, threads=2), seed=0)
+    before = torch.get_num_threads()
+    learner.learn(
+        "CartPole-v1", 256, callback=lambda *_: seen.append(torch.get_num_threads()), progress=False
+    )
+    assert seen == [2] and torch.get_num_threads() == before
+    auto = PPO(SMALL, seed=0)
+    auto.learn(
+        "CartPole-v1", 256, callback=lambda *_: seen.append(torch.get_num_threads()), progress=False
+    )
+    assert seen[-1] == 1  # automatic: one thread for an MLP policy

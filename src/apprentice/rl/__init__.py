@@ -2,7 +2,8 @@
 
 All follow :class:`~apprentice.rl.learner.Learner`: ``learn(env, total_steps, *, reward_fn=None,
 callback=None) -> Policy``, with ``setup``/``collect``/``update`` callable one by one, and
-checkpoints that :func:`load_learner` resumes exactly.
+checkpoints from which :func:`load_learner` restores the learner's whole state (envs restart
+from a seeded reset, as every ``learn`` call's do).
 """
 
 from apprentice.rl.a2c import A2C, A2CConfig

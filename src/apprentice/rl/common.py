@@ -338,7 +338,7 @@ class RewardScaler:
         self.clip = clip
 
     def __call__(self, rollout: Rollout) -> None:
-        """Scale ``rollout.rewards`` in place, updating the statistics step by step."""
+        """Scale ``rollout.rewards`` in place; the statistics take in the rollout's returns first."""
         dones = rollout.terminated | rollout.truncated
         rets = np.empty_like(rollout.rewards, dtype=np.float64)
         for t in range(len(rollout.rewards)):
@@ -357,7 +357,9 @@ class FlatParams:
     operations instead of a handful per parameter tensor; for the small networks of classic
     control that halves the cost of a gradient step (``benchmarks/rl_vs_sb3.py`` measures the
     learners). The modules keep working as before: their parameters still receive gradients, and
-    loading a state dict writes through the views.
+    ``load_state_dict`` (the default, copying) writes through the views. What replaces a
+    parameter instead (``copy.deepcopy``, ``load_state_dict(assign=True)``, ``.to()``) cuts it off
+    from the optimizer; :meth:`zero_grad` then raises rather than let training stall silently.
     """
 
     def __init__(self, params: list[torch.nn.Parameter]) -> None:
@@ -372,8 +374,15 @@ class FlatParams:
             offset += n
 
     def zero_grad(self) -> None:
-        """Drop the gradients of the module parameters."""
+        """Drop the gradients of the module parameters (and check they are still views)."""
+        storage = self.param.untyped_storage().data_ptr()
         for p in self.params:
+            if p.untyped_storage().data_ptr() != storage:
+                raise UserError(
+                    "the learner's parameters no longer share its flat parameter tensor (after "
+                    "copy.deepcopy, load_state_dict(assign=True), .to() or a parameter "
+                    "replaced); make a new learner, or load a checkpoint with load_learner"
+                )
             p.grad = None
 
     def gather_grad(self) -> torch.Tensor:

@@ -78,9 +78,11 @@ class Learner(ABC):
         self.env_steps = 0
         """Environment steps (summed over copies) taken so far."""
         self.n_updates = 0
-        self.span = (0, 1)
-        """``(start, end)`` env steps of the current ``learn`` call, for schedules."""
+        self.span: tuple[int, int] | None = None
+        """``(start, end)`` env steps of the current ``learn`` call, for schedules; None outside
+        ``learn`` (``collect``/``update`` called directly run at the schedules' initial values)."""
         self.env: VectorEnv | None = None
+        self._owns_env = False
         self._policy: Policy | None = None
         self.episode_stats: dict[str, float] = {}
         """Mean env return/length of the episodes that ended in the last ``collect`` (or empty)."""
@@ -138,17 +140,27 @@ class Learner(ABC):
 
     @property
     def progress(self) -> float:
-        """Fraction of the current ``learn`` call done, in ``[0, 1]``."""
+        """Fraction of the current ``learn`` call done, in ``[0, 1]`` (0 outside ``learn``)."""
+        if self.span is None:
+            return 0.0
         start, end = self.span
         return min(1.0, max(0.0, (self.env_steps - start) / max(1, end - start)))
 
     def setup(self, env: str | gym.Env[Any, Any] | VectorEnv) -> VectorEnv:
-        """Attach ``env`` (an id makes ``config.n_envs`` copies), build networks if needed, reset."""
+        """Attach ``env``, build networks if needed, and reset it with a seed from ``self.rng``.
+
+        An env id makes ``config.n_envs`` copies (closed when another env replaces them). Given
+        the vector env the learner already steps, nothing is reset: its episodes continue.
+        """
+        if env is self.env and self.env is not None:
+            return self.env
         vec = as_vector_env(env, getattr(self.config, "n_envs", 1))
         if self._policy is None:
             self._build(vec.single_observation_space, vec.single_action_space)
         check_spaces(vec, self.policy.observation_space, self.policy.action_space)
-        self.env = vec
+        if self.env is not None and self._owns_env and self.env is not vec:
+            self.env.close()
+        self.env, self._owns_env = vec, not isinstance(env, VectorEnv)
         self._start(vec)
         return vec
 
@@ -177,7 +189,10 @@ class Learner(ABC):
             raise UserError(f"total_steps must be at least 1, got {total_steps}")
         self.setup(env)
         self.span = (self.env_steps, self.env_steps + int(total_steps))
-        return self._run(reward_fn, callback, log_dir, progress)
+        try:
+            return self._run(reward_fn, callback, log_dir, progress)
+        finally:
+            self.span = None
 
     def _run(
         self,
@@ -186,12 +201,14 @@ class Learner(ABC):
         log_dir: str | os.PathLike[str] | None,
         progress: bool,
     ) -> Policy:
+        assert self.span is not None
         end = self.span[1]
         log = RunLog(log_dir)
         if log_dir is not None:
             log.text("config", json.dumps({"algo": self.algo, **asdict(self.config)}, indent=2))
         t0, steps0 = time.perf_counter(), self.env_steps
         with (
+            torch_threads(self.threads()),
             log,
             Progress(
                 end - self.env_steps, f"{self.algo} training", unit="steps", disable=not progress
@@ -249,7 +266,7 @@ class Learner(ABC):
                 "seed": self.seed,
                 "env_steps": self.env_steps,
                 "n_updates": self.n_updates,
-                "span": list(self.span),
+                "span": None if self.span is None else list(self.span),
                 "rng": self.rng.bit_generator.state,
                 **extra,
             }
@@ -271,9 +288,20 @@ class Learner(ABC):
         log_dir: str | os.PathLike[str] | None = None,
         progress: bool = True,
     ) -> Policy:
-        """Finish the ``learn`` call a loaded checkpoint was saved in (same schedule, same end)."""
+        """Finish the ``learn`` call a checkpoint was saved in (same schedule, same end).
+
+        The learner's state continues exactly; the envs restart from a seeded reset.
+        """
+        if self.span is None or self.env_steps >= self.span[1]:
+            raise UserError(
+                f"nothing to resume: the checkpoint was saved outside a learn() call or after it "
+                f"finished ({self.env_steps} env steps)"
+            )
         self.setup(env)
-        return self._run(reward_fn, callback, log_dir, progress)
+        try:
+            return self._run(reward_fn, callback, log_dir, progress)
+        finally:
+            self.span = None
 
 
 @contextmanager
@@ -299,16 +327,34 @@ def load_learner(path: str | os.PathLike[str]) -> Learner:
         raise UserError(f"{folder}: not a learner checkpoint (no {STATE_FILE})")
     try:
         state = json.loads(file.read_text())
+        if int(state.get("format_version", 1)) > FORMAT_VERSION:
+            raise DataError(f"{file}: written by a newer apprentice; upgrade")
         cls = LEARNERS[state["algo"]]
         config = config_from_json(cls.config_class, state["config"])
-    except (json.JSONDecodeError, UnicodeDecodeError, KeyError, TypeError) as exc:
+        seed, env_steps, n_updates = (
+            int(state["seed"]),
+            int(state["env_steps"]),
+            int(state["n_updates"]),
+        )
+        span = None if state["span"] is None else (int(state["span"][0]), int(state["span"][1]))
+        rng_state = state["rng"]
+    except (
+        json.JSONDecodeError,
+        UnicodeDecodeError,
+        KeyError,
+        TypeError,
+        ValueError,
+        AttributeError,
+    ) as exc:
         raise DataError(f"{file}: unreadable learner checkpoint ({exc!r})") from exc
-    if state.get("format_version", 1) > FORMAT_VERSION:
-        raise DataError(f"{file}: written by a newer apprentice; upgrade")
+    except UserError as exc:
+        if isinstance(exc, DataError):
+            raise
+        raise DataError(f"{file}: {exc}") from exc
     policy = load_policy(folder / POLICY_DIR)
     learner = cls(
         config,
-        seed=int(state["seed"]),
+        seed=seed,
         observation_space=policy.observation_space,
         action_space=policy.action_space,
     )
@@ -325,10 +371,11 @@ def load_learner(path: str | os.PathLike[str]) -> Learner:
         learner.load_state_json(state)
     except (KeyError, RuntimeError, ValueError) as exc:
         raise DataError(f"{folder}: checkpoint files do not match each other ({exc})") from exc
-    learner.env_steps = int(state["env_steps"])
-    learner.n_updates = int(state["n_updates"])
-    learner.span = (int(state["span"][0]), int(state["span"][1]))
-    learner.rng.bit_generator.state = state["rng"]
+    learner.env_steps, learner.n_updates, learner.span = env_steps, n_updates, span
+    try:
+        learner.rng.bit_generator.state = rng_state
+    except (TypeError, ValueError, KeyError) as exc:
+        raise DataError(f"{file}: unreadable generator state ({exc!r})") from exc
     return learner
 
 

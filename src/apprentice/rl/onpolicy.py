@@ -27,8 +27,14 @@ from apprentice.rl.common import (
     RunningMeanStd,
     apply_reward_fn,
     gae,
+    schedule,
 )
-from apprentice.rl.learner import Learner, generator_tensor
+from apprentice.rl.learner import (
+    Learner,
+    generator_tensor,
+    load_optimizer_tensors,
+    optimizer_tensors,
+)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -185,8 +191,6 @@ class OnPolicyLearner(Learner):
 
     def set_lr(self) -> float:
         """Set every optimizer's step size from the schedule; return it."""
-        from apprentice.rl.common import schedule
-
         lr = schedule(self.config.learning_rate, self.config.lr_schedule, self.progress)
         for opt in self.optimizers.values():
             for group in opt.param_groups:
@@ -250,32 +254,30 @@ class OnPolicyLearner(Learner):
     # -- checkpoint state ------------------------------------------------------------------
     def state_tensors(self) -> dict[str, torch.Tensor]:
         """Value network, optimizers, generators (and the policy's sampling generator)."""
-        from apprentice.rl.learner import optimizer_tensors
-
         out = {f"value.{k}": v for k, v in self.value_net.state_dict().items()}
         for name, opt in self.optimizers.items():
             out.update(optimizer_tensors(opt, name))
+        if self._pending_obs is not None:
+            out["pending_obs"] = self._pending_obs
         out["generator.update"] = generator_tensor(self.generator)
         out["generator.policy"] = generator_tensor(self.torch_policy.generator)
         return out
 
     def load_state_tensors(self, tensors: dict[str, torch.Tensor]) -> None:
         """Restore :meth:`state_tensors`."""
-        from apprentice.rl.learner import load_optimizer_tensors
-
         self.value_net.load_state_dict(
             {k[len("value.") :]: v for k, v in tensors.items() if k.startswith("value.")}
         )
         for name, opt in self.optimizers.items():
             load_optimizer_tensors(opt, tensors, name)
+        self._pending_obs = tensors.get("pending_obs")
         self.generator.set_state(tensors["generator.update"])
         self.torch_policy.generator.set_state(tensors["generator.policy"])
 
     def state_json(self) -> dict[str, Any]:
-        """Normalisation statistics."""
+        """Normalisation statistics (as they are: a pending rollout is saved, not folded in)."""
         out: dict[str, Any] = {}
         if self.obs_rms is not None:
-            self._fold_obs_stats()
             out["obs_rms"] = self.obs_rms.state()
         if self.reward_scaler is not None:
             out["reward_rms"] = self.reward_scaler.rms.state()

@@ -13,6 +13,7 @@ from __future__ import annotations
 import dataclasses
 import itertools
 import json
+import shutil
 import time
 import typing
 from collections.abc import Sequence
@@ -100,13 +101,17 @@ def describe_config(algo: str) -> list[tuple[str, str, str]]:
     ]
 
 
+RUN_ENTRIES = {"policy", "checkpoint", "runs", "train.json"}
+"""What ``train_expert`` writes into a run folder."""
+
+
 def train_expert(
     env_id: str,
     out: str | Path,
     *,
-    algo: str = "ppo",
-    steps: int = DEFAULT_STEPS,
-    seed: int = 0,
+    algo: str | None = None,
+    steps: int | None = None,
+    seed: int | None = None,
     overrides: Sequence[str] = (),
     resume: bool = False,
     overwrite: bool = False,
@@ -114,46 +119,63 @@ def train_expert(
     eval_episodes: int = 20,
     progress: bool = True,
 ) -> dict[str, Any]:
-    """Train ``algo`` on ``env_id`` for ``steps`` env steps into folder ``out``; return a summary.
+    """Train ``algo`` (default PPO) on ``env_id`` for ``steps`` env steps into ``out``.
 
-    With ``resume``, ``out/checkpoint`` is loaded and its interrupted run finished (``algo``,
-    ``steps`` and ``overrides`` then come from the checkpoint).
+    Returns the summary also written to ``out/train.json``. With ``overwrite``, the run already
+    in ``out`` is removed when training starts. With ``resume``, ``out/checkpoint`` is loaded
+    and its interrupted run finished; ``algo``, ``steps``, ``seed`` and ``overrides`` then come
+    from the checkpoint (giving different ones is an error).
     """
     from apprentice.envs import make_vec
     from apprentice.eval import evaluate
 
     folder = Path(out)
     ckpt = folder / "checkpoint"
+    if checkpoint_every < 1 or eval_episodes < 1 or (steps is not None and steps < 1):
+        raise UserError("--steps, --checkpoint-every and --eval-episodes must be at least 1")
+    entries = {p.name for p in folder.iterdir()} if folder.is_dir() else set()
     if resume:
         if overrides:
             raise UserError("--resume continues a run with its saved config; drop --set")
         learner = load_learner(ckpt)
+        for name, given, saved in (("--algo", algo, learner.algo), ("--seed", seed, learner.seed)):
+            if given is not None and given != saved:
+                raise UserError(f"--resume: {ckpt} is a run with {name} {saved}, not {given}")
+        if steps is not None:
+            raise UserError("--resume finishes the saved run's own --steps; drop --steps")
+        if learner.span is None or learner.env_steps >= learner.span[1]:
+            raise UserError(
+                f"{folder}: the run there is finished ({learner.env_steps} steps), nothing to "
+                "resume; pass --overwrite to train it again"
+            )
     else:
-        if folder.exists() and any(folder.iterdir()) and not overwrite:
+        if folder.exists() and not folder.is_dir():
+            raise UserError(f"{folder}: is a file; give --out a folder")
+        if entries and not overwrite:
             raise UserError(
                 f"{folder}: already exists; choose another --out, pass --overwrite, "
                 "or --resume to finish the run saved there"
             )
-        if (
-            folder.exists()
-            and any(folder.iterdir())
-            and not (folder / "train.json").is_file()
-            and not ckpt.is_dir()
-        ):
+        if entries - RUN_ENTRIES:
             raise UserError(f"{folder}: exists and was not written by expert train; not replaced")
-        if steps < 1 or checkpoint_every < 1 or eval_episodes < 1:
-            raise UserError("steps, checkpoint_every and eval_episodes must be at least 1")
-        cls = learner_class(algo)
+        cls = learner_class(algo or "ppo")
         try:
             config = cls.config_class(**parse_overrides(cls.config_class, overrides))
         except TypeError as exc:
             raise UserError(f"--set: {exc}") from exc
-        learner = cls(config, seed=seed)
+        learner = cls(config, seed=0 if seed is None else seed)
+        for name in entries:  # --overwrite: never leave a mix of the old run and the new
+            path = folder / name
+            if path.is_dir():
+                shutil.rmtree(path)
+            else:
+                path.unlink()
     n_envs = int(getattr(learner.config, "n_envs", 1))
     env = make_vec(env_id, n_envs)
     eval_env = make_vec(env_id, min(n_envs, eval_episodes))
     folder.mkdir(parents=True, exist_ok=True)
     next_save = [learner.env_steps + checkpoint_every]
+    total = DEFAULT_STEPS if steps is None else steps
 
     def save_periodically(lrn: Learner, metrics: dict[str, float]) -> None:
         if lrn.env_steps >= next_save[0]:
@@ -167,7 +189,7 @@ def train_expert(
             learner.resume(env, callback=save_periodically, log_dir=log_dir, progress=progress)
         else:
             learner.learn(
-                env, steps, callback=save_periodically, log_dir=log_dir, progress=progress
+                env, total, callback=save_periodically, log_dir=log_dir, progress=progress
             )
         train_s = time.perf_counter() - start
         learner.save(ckpt, overwrite=True)
@@ -176,7 +198,7 @@ def train_expert(
             learner.policy,
             eval_env,
             eval_episodes,
-            seed=seed + 1,
+            seed=learner.seed + 1,
             deterministic=True,
             progress=progress,
         )
