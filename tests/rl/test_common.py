@@ -15,6 +15,7 @@ from apprentice.rl.common import (
     apply_reward_fn,
     as_vector_env,
     gae,
+    policy_sampler,
 )
 from toy_envs import CountEnv
 
@@ -126,7 +127,7 @@ def test_reward_scaler_divides_by_return_std_and_clips():
     # discounted returns (gamma 0.5) within CountEnv's episodes of 3 steps: 5, 7.5, 8.75
     expected_std = np.sqrt(np.var([5.0, 7.5, 8.75]))
     for clip, expected in ((10.0, 5.0 / expected_std), (3.0, 3.0)):
-        rollout = RolloutCollector(count_vec(2), seed=0).collect(count_policy(), 8)
+        rollout = RolloutCollector(count_vec(2), seed=0).collect(policy_sampler(count_policy()), 8)
         rollout.rewards = np.where(rollout.valid, 5.0, 0.0).astype(np.float32)
         scaler = RewardScaler(2, gamma=0.5, clip=clip)
         scaler(rollout)
@@ -138,7 +139,7 @@ def test_reward_scaler_divides_by_return_std_and_clips():
 # -- rollouts ---------------------------------------------------------------------------------
 def test_next_step_reset_steps_are_invalid_and_left_out():
     collector = RolloutCollector(count_vec(2), seed=0)
-    rollout = collector.collect(count_policy(), 8)
+    rollout = collector.collect(policy_sampler(count_policy()), 8)
     # steps 0-2 are an episode of 3, step 3 only resets, steps 4-6 the next episode, step 7 resets
     valid = np.array([True, True, True, False] * 2)
     np.testing.assert_array_equal(rollout.valid, np.stack([valid, valid], 1))
@@ -162,9 +163,9 @@ def test_next_step_reset_steps_are_invalid_and_left_out():
 def test_next_step_invalid_step_carries_into_the_next_rollout():
     collector = RolloutCollector(count_vec(1), seed=0)
     policy = count_policy()
-    first = collector.collect(policy, 3)
+    first = collector.collect(policy_sampler(policy), 3)
     assert first.valid.all() and first.terminated[2, 0]
-    second = collector.collect(policy, 3)
+    second = collector.collect(policy_sampler(policy), 3)
     np.testing.assert_array_equal(second.valid[:, 0], [False, True, True])
     assert second.obs[0, 0, 0] == 3.0  # the first row is the previous episode's final obs
     stats = collector.stats.pop()
@@ -173,7 +174,7 @@ def test_next_step_invalid_step_carries_into_the_next_rollout():
 
 def test_same_step_every_step_is_valid_and_final_obs_are_kept():
     rollout = RolloutCollector(count_vec(2, AutoresetMode.SAME_STEP), seed=0).collect(
-        count_policy(), 6
+        policy_sampler(count_policy()), 6
     )
     assert rollout.valid.all() and rollout.n_valid == 12
     np.testing.assert_array_equal(rollout.obs[:, 1, 0].numpy(), [0, 1, 2, 0, 1, 2, 0])
@@ -237,7 +238,7 @@ def test_as_vector_env_accepts_ids_single_envs_and_refuses_others():
 
 # -- reward functions -------------------------------------------------------------------------
 def test_apply_reward_fn_replaces_rewards_on_valid_steps_only():
-    rollout = RolloutCollector(count_vec(2), seed=0).collect(count_policy(), 8)
+    rollout = RolloutCollector(count_vec(2), seed=0).collect(policy_sampler(count_policy()), 8)
     seen = {}
 
     def reward_fn(obs, actions, next_obs, terminated):
@@ -258,7 +259,7 @@ def test_apply_reward_fn_replaces_rewards_on_valid_steps_only():
 
 
 def test_apply_reward_fn_accepts_torch_and_rejects_wrong_shapes():
-    rollout = RolloutCollector(count_vec(2), seed=0).collect(count_policy(), 8)
+    rollout = RolloutCollector(count_vec(2), seed=0).collect(policy_sampler(count_policy()), 8)
     apply_reward_fn(rollout, lambda o, a, n, t: torch.ones(len(o), requires_grad=True))
     assert rollout.rewards[rollout.valid].tolist() == [1.0] * 12
     with pytest.raises(UserError, match=r"reward_fn returned shape \(12, 1\); expected \(12,\)"):

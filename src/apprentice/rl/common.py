@@ -239,8 +239,19 @@ class EpisodeStats:
         return out
 
 
+def policy_sampler(policy: TorchPolicy) -> Callable[[np.ndarray], tuple[torch.Tensor, np.ndarray]]:
+    """``act`` for :meth:`RolloutCollector.collect`: sample from ``policy`` with its generator."""
+    head, generator = policy.head, policy.generator
+
+    def act(obs: np.ndarray) -> tuple[torch.Tensor, np.ndarray]:
+        a = head.sample(policy.dist_params(obs), generator)
+        return a, policy.to_actions(a)
+
+    return act
+
+
 class RolloutCollector:
-    """Steps a vector env with a policy and records :class:`Rollout` batches."""
+    """Steps a vector env and records :class:`Rollout` batches (for every learner)."""
 
     def __init__(self, env: VectorEnv, seed: int) -> None:
         self.env = env
@@ -252,24 +263,26 @@ class RolloutCollector:
         self.stats = EpisodeStats(self.n_envs)
         self.obs_rms: RunningMeanStd | None = None
 
-    def collect(self, policy: TorchPolicy, n_steps: int) -> Rollout:
-        """``n_steps`` vector steps with actions sampled from ``policy``."""
+    def collect(self, act: Callable[[np.ndarray], tuple[Any, np.ndarray]], n_steps: int) -> Rollout:
+        """``n_steps`` vector steps; ``act(obs)`` gives ``(action for the learner, env action)``.
+
+        The learner's form (a head's tensor, or the env action itself) lands in
+        :attr:`Rollout.actions`, the env's in :attr:`Rollout.env_actions`.
+        """
         n, env = self.n_envs, self.env
         obs_buf = np.empty((n_steps + 1, *self.obs.shape), dtype=self.obs.dtype)
         rewards = np.empty((n_steps, n), dtype=np.float32)
         terminated = np.empty((n_steps, n), dtype=bool)
         truncated = np.empty((n_steps, n), dtype=bool)
         valid = np.empty((n_steps, n), dtype=bool)
-        actions: list[torch.Tensor] = []
+        actions: list[Any] = []
         env_actions: list[np.ndarray] = []
         final_obs: dict[tuple[int, int], np.ndarray] = {}
-        head, generator = policy.head, policy.generator
         obs, prev_done = self.obs, self.prev_done
         with torch.no_grad():
             for t in range(n_steps):
                 obs_buf[t] = obs
-                a = head.sample(policy.dist_params(obs), generator)
-                env_a = policy.to_actions(a)
+                a, env_a = act(obs)
                 obs, r, term, trunc, info = env.step(env_a)
                 done = term | trunc
                 step_valid = np.ones(n, dtype=bool) if self.same_step else ~prev_done
@@ -283,9 +296,14 @@ class RolloutCollector:
                 prev_done = done
         obs_buf[n_steps] = obs
         self.obs, self.prev_done = obs, prev_done
+        stacked = (
+            torch.stack(actions)
+            if isinstance(actions[0], torch.Tensor)
+            else torch.from_numpy(np.stack(actions))
+        )
         return Rollout(
             obs=torch.from_numpy(obs_buf),
-            actions=torch.stack(actions),
+            actions=stacked,
             env_actions=np.stack(env_actions),
             rewards=rewards,
             terminated=terminated,

@@ -40,14 +40,14 @@ import gymnasium as gym
 import numpy as np
 import torch
 from gymnasium import spaces
-from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector import VectorEnv
 from torch import nn
 
 from apprentice.data.types import Transitions
 from apprentice.errors import UserError
 from apprentice.nn.networks import ACTIVATIONS
 from apprentice.nn.q_policy import QPolicy
-from apprentice.rl.common import EpisodeStats, RewardFn, autoreset_mode, call_reward_fn
+from apprentice.rl.common import RewardFn, RolloutCollector, call_reward_fn
 from apprentice.rl.learner import (
     Learner,
     generator_tensor,
@@ -297,10 +297,7 @@ class DQN(Learner):
         return self._policy
 
     def _start(self, env: VectorEnv) -> None:
-        self.same_step = autoreset_mode(env) == AutoresetMode.SAME_STEP
-        self._obs, _ = env.reset(seed=int(self.rng.integers(2**31)))
-        self._prev_done = np.zeros(env.num_envs, dtype=bool)
-        self._stats = EpisodeStats(env.num_envs)
+        self.collector = RolloutCollector(env, seed=int(self.rng.integers(2**31)))
 
     @property
     def epsilon(self) -> float:
@@ -313,44 +310,29 @@ class DQN(Learner):
         """``train_freq`` epsilon-greedy vector steps, added to the replay buffer and returned."""
         if self.env is None:
             raise UserError("DQN.collect: call setup(env) first")
-        env, policy, n_steps = self.env, self.q_policy, self.config.train_freq
-        n = env.num_envs
-        obs_buf = np.empty((n_steps, *self._obs.shape), dtype=self._obs.dtype)
-        next_buf = np.empty_like(obs_buf)
-        actions = np.empty((n_steps, n), dtype=np.int64)
-        rewards = np.empty((n_steps, n), dtype=np.float32)
-        terminated = np.empty((n_steps, n), dtype=bool)
-        truncated = np.empty((n_steps, n), dtype=bool)
-        valid = np.empty((n_steps, n), dtype=bool)
-        obs, prev_done = self._obs, self._prev_done
-        for t in range(n_steps):
-            obs_buf[t] = obs
-            actions[t] = policy.epsilon_greedy(obs, self.epsilon)
-            obs, r, term, trunc, info = env.step(actions[t])
-            done = term | trunc
-            next_buf[t] = obs
-            if self.same_step and done.any():
-                ended = np.flatnonzero(done)
-                next_buf[t, ended] = np.stack(info["final_obs"][ended])
-            step_valid = np.ones(n, dtype=bool) if self.same_step else ~prev_done
-            rewards[t], terminated[t], truncated[t], valid[t] = r, term, trunc, step_valid
-            self._stats.step(r, done, step_valid)
+        policy, n = self.q_policy, self.collector.n_envs
+
+        def act(obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+            a = policy.epsilon_greedy(obs, self.epsilon)  # the schedule moves step by step
             self.env_steps += n
-            prev_done = done
-        self._obs, self._prev_done = obs, prev_done
-        self.episode_stats = self._stats.pop()
-        obs_v, next_v, term_v = obs_buf[valid], next_buf[valid], terminated[valid]
-        act_v = actions[valid]
+            return a, a
+
+        rollout = self.collector.collect(act, self.config.train_freq)
+        self.episode_stats = self.collector.stats.pop()
+        valid = rollout.valid
+        obs_v, next_v = rollout.obs[:-1].numpy()[valid], rollout.next_obs()[valid]
+        act_v, term_v = rollout.env_actions[valid], rollout.terminated[valid]
         if reward_fn is not None:
             rewards_v = call_reward_fn(reward_fn, obs_v, act_v, next_v, term_v)
         else:
-            rewards_v = rewards[valid]
+            rewards_v = rollout.rewards[valid]
         batch = Transitions(
             obs=obs_v,
             actions=act_v,
             next_obs=next_v,
             terminated=term_v,
-            truncated=truncated[valid] & ~term_v,  # a terminal state is terminal, limit or not
+            truncated=rollout.truncated[valid]
+            & ~term_v,  # a terminal state is terminal, limit or not
             rewards=rewards_v,
         )
         self.buffer.add(batch)

@@ -27,6 +27,7 @@ from apprentice.rl.common import (
     RunningMeanStd,
     apply_reward_fn,
     gae,
+    policy_sampler,
     schedule,
 )
 from apprentice.rl.learner import (
@@ -203,7 +204,7 @@ class OnPolicyLearner(Learner):
             raise UserError(f"{type(self).__name__}.collect: call setup(env) first")
         self._fold_obs_stats()
         cfg, policy = self.config, self.torch_policy
-        rollout = self.collector.collect(policy, cfg.n_steps)
+        rollout = self.collector.collect(policy_sampler(policy), cfg.n_steps)
         self.env_steps += rollout.rewards.size
         self.episode_stats = self.collector.stats.pop()
         if reward_fn is not None:
