@@ -14,8 +14,8 @@ from dataclasses import dataclass
 
 import torch
 
-from apprentice.rl.common import FlatParams, Rollout, standardize
-from apprentice.rl.onpolicy import OnPolicyConfig, OnPolicyLearner, check_fields
+from apprentice.rl.common import FlatParams, Rollout, check_fields, standardize
+from apprentice.rl.onpolicy import OnPolicyConfig, OnPolicyLearner
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -32,8 +32,8 @@ from torch import nn
 from torch.nn import functional
 
 from apprentice.errors import UserError
-from apprentice.rl.common import Rollout, standardize
-from apprentice.rl.onpolicy import OnPolicyConfig, OnPolicyLearner, check_fields
+from apprentice.rl.common import Rollout, check_fields, standardize
+from apprentice.rl.onpolicy import OnPolicyConfig, OnPolicyLearner
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -26,6 +26,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 
 from apprentice.envs import make_vec
 from apprentice.errors import UserError
+from apprentice.nn.networks import ACTIVATIONS
 from apprentice.nn.torch_policy import TorchPolicy
 
 RewardFn = Callable[[np.ndarray, np.ndarray, np.ndarray, np.ndarray], Any]
@@ -34,6 +35,37 @@ RewardFn = Callable[[np.ndarray, np.ndarray, np.ndarray, np.ndarray], Any]
 Arrays are NumPy with a leading batch axis; the result may be NumPy or torch, shape ``(batch,)``.
 When given to a learner it replaces the environment's reward (how GAIL, AIRL and IRL drive it).
 """
+
+
+def check_fields(
+    config: Any,
+    *,
+    positive: tuple[str, ...] = (),
+    unit: tuple[str, ...] = (),
+    nonnegative: tuple[str, ...] = (),
+) -> None:
+    """Raise a :class:`UserError` naming the first field outside its range."""
+    name = type(config).__name__
+    for f in positive:
+        if not getattr(config, f) > 0:
+            raise UserError(f"{name}.{f} must be positive, got {getattr(config, f)}")
+    for f in unit:
+        if not 0.0 <= getattr(config, f) <= 1.0:
+            raise UserError(f"{name}.{f} must be in [0, 1], got {getattr(config, f)}")
+    for f in nonnegative:
+        if not getattr(config, f) >= 0:
+            raise UserError(f"{name}.{f} must be >= 0, got {getattr(config, f)}")
+
+
+def check_network_fields(config: Any) -> None:
+    """A :class:`UserError` for a config's bad ``activation`` or ``hidden_sizes``."""
+    name = type(config).__name__
+    if config.activation not in ACTIVATIONS:
+        raise UserError(
+            f"{name}.activation: {config.activation!r} is not one of {sorted(ACTIVATIONS)}"
+        )
+    if not config.hidden_sizes or any(h < 1 for h in config.hidden_sizes):
+        raise UserError(f"{name}.hidden_sizes: {config.hidden_sizes} must be positive widths")
 
 
 def as_vector_env(env: str | gym.Env[Any, Any] | VectorEnv, n_envs: int) -> VectorEnv:

@@ -45,16 +45,20 @@ from torch import nn
 
 from apprentice.data.types import Transitions
 from apprentice.errors import UserError
-from apprentice.nn.networks import ACTIVATIONS
 from apprentice.nn.q_policy import QPolicy
-from apprentice.rl.common import RewardFn, RolloutCollector, call_reward_fn
+from apprentice.rl.common import (
+    RewardFn,
+    RolloutCollector,
+    call_reward_fn,
+    check_fields,
+    check_network_fields,
+)
 from apprentice.rl.learner import (
     Learner,
     generator_tensor,
     load_optimizer_tensors,
     optimizer_tensors,
 )
-from apprentice.rl.onpolicy import check_fields
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -129,10 +133,7 @@ class DQNConfig:
         )
         if self.tau == 0:
             raise UserError("DQNConfig.tau must be in (0, 1]; 0 would never update the target")
-        if self.activation not in ACTIVATIONS:
-            raise UserError(f"activation: {self.activation!r} is not one of {sorted(ACTIVATIONS)}")
-        if not self.hidden_sizes or any(h < 1 for h in self.hidden_sizes):
-            raise UserError(f"hidden_sizes: {self.hidden_sizes} must be positive widths")
+        check_network_fields(self)
 
 
 # -- the loss ---------------------------------------------------------------------------------

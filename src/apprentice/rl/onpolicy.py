@@ -16,7 +16,7 @@ from gymnasium.vector import VectorEnv
 from torch import nn
 
 from apprentice.errors import UserError
-from apprentice.nn.networks import ACTIVATIONS, build_network
+from apprentice.nn.networks import build_network
 from apprentice.nn.torch_policy import TorchPolicy
 from apprentice.rl.common import (
     FlatParams,
@@ -26,6 +26,8 @@ from apprentice.rl.common import (
     RolloutCollector,
     RunningMeanStd,
     apply_reward_fn,
+    check_fields,
+    check_network_fields,
     gae,
     policy_sampler,
     schedule,
@@ -85,30 +87,7 @@ class OnPolicyConfig:
         )
         if self.lr_schedule not in ("constant", "linear"):
             raise UserError(f"lr_schedule: {self.lr_schedule!r} is not 'constant' or 'linear'")
-        if self.activation not in ACTIVATIONS:
-            raise UserError(f"activation: {self.activation!r} is not one of {sorted(ACTIVATIONS)}")
-        if not self.hidden_sizes or any(h < 1 for h in self.hidden_sizes):
-            raise UserError(f"hidden_sizes: {self.hidden_sizes} must be positive widths")
-
-
-def check_fields(
-    config: Any,
-    *,
-    positive: tuple[str, ...] = (),
-    unit: tuple[str, ...] = (),
-    nonnegative: tuple[str, ...] = (),
-) -> None:
-    """Raise a :class:`UserError` naming the first field outside its range."""
-    name = type(config).__name__
-    for f in positive:
-        if not getattr(config, f) > 0:
-            raise UserError(f"{name}.{f} must be positive, got {getattr(config, f)}")
-    for f in unit:
-        if not 0.0 <= getattr(config, f) <= 1.0:
-            raise UserError(f"{name}.{f} must be in [0, 1], got {getattr(config, f)}")
-    for f in nonnegative:
-        if not getattr(config, f) >= 0:
-            raise UserError(f"{name}.{f} must be >= 0, got {getattr(config, f)}")
+        check_network_fields(self)
 
 
 class OnPolicyLearner(Learner):

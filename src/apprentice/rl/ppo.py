@@ -15,8 +15,8 @@ from dataclasses import dataclass
 import torch
 
 from apprentice.errors import UserError
-from apprentice.rl.common import Rollout, schedule, standardize
-from apprentice.rl.onpolicy import OnPolicyConfig, OnPolicyLearner, check_fields
+from apprentice.rl.common import Rollout, check_fields, schedule, standardize
+from apprentice.rl.onpolicy import OnPolicyConfig, OnPolicyLearner
 
 
 @dataclass(frozen=True, kw_only=True)

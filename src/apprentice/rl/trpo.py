@@ -28,8 +28,8 @@ import torch
 from torch import nn
 
 from apprentice.errors import UserError
-from apprentice.rl.common import FlatParams, Rollout, standardize
-from apprentice.rl.onpolicy import OnPolicyConfig, OnPolicyLearner, check_fields
+from apprentice.rl.common import FlatParams, Rollout, check_fields, standardize
+from apprentice.rl.onpolicy import OnPolicyConfig, OnPolicyLearner
 
 
 @dataclass(frozen=True, kw_only=True)
