@@ -9,27 +9,13 @@ from apprentice.errors import UserError
 from apprentice.eval import evaluate
 from apprentice.rl import A2C, A2CConfig, load_learner
 from apprentice.rl.a2c import policy_gradient_loss
+from learner_checks import assert_same_state, learner_state
 from toy_envs import MultiDiscreteEnv
 
 # A2C's constant step size makes CartPole noisy around 200k steps (seeds 1-4 scored 176, 327, 135
 # and 164 there); by 400k seeds 0-4 all score 500 (20 deterministic episodes each).
 CARTPOLE_STEPS = 400_000
 SMALL = A2CConfig(n_envs=4, n_steps=8)
-
-
-def all_state(learner):
-    out = {f"policy.{k}": v for k, v in learner.torch_policy.tensors().items()}
-    out.update(learner.state_tensors())
-    return out
-
-
-def assert_same_state(a, b):
-    sa, sb = all_state(a), all_state(b)
-    assert sa.keys() == sb.keys()
-    assert any(k.startswith("optimizer.") and k.endswith("square_avg") for k in sa)
-    different = [k for k in sa if not torch.equal(sa[k], sb[k])]
-    assert not different, different
-    assert a.env_steps == b.env_steps and a.n_updates == b.n_updates
 
 
 def test_policy_gradient_loss_hand_values():
@@ -55,9 +41,9 @@ def test_same_seed_same_parameters():
         learner = A2C(SMALL, seed=seed)
         learner.learn("CartPole-v1", 1024, progress=False)
         runs.append(learner)
-    assert_same_state(runs[0], runs[1])
+    assert_same_state(runs[0], runs[1], optimizer_key="optimizer.")
     assert not torch.equal(
-        all_state(runs[0])["policy.net.0.weight"], all_state(runs[2])["policy.net.0.weight"]
+        learner_state(runs[0])["policy.net.0.weight"], learner_state(runs[2])["policy.net.0.weight"]
     )
 
 
@@ -80,7 +66,7 @@ def test_checkpoint_continues_exactly(tmp_path, config):
     )
     learner.learn("CartPole-v1", 512, progress=False)
     loaded.learn("CartPole-v1", 512, progress=False)
-    assert_same_state(learner, loaded)
+    assert_same_state(learner, loaded, optimizer_key="optimizer.")
     with pytest.raises(UserError, match="already exists"):
         learner.save(path)
 

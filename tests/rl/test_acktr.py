@@ -10,6 +10,7 @@ from apprentice.errors import UserError
 from apprentice.eval import evaluate
 from apprentice.rl.acktr import ACKTR, KFAC, ACKTRConfig, trust_region_lr
 from apprentice.rl.learner import load_learner
+from learner_checks import assert_same_state, learner_state
 from toy_envs import ImageEnv
 
 DAMPING = 0.1
@@ -198,31 +199,19 @@ SHORT = {
 STEPS = 192  # three updates: refreshes at the first and third
 
 
-def state(learner):
-    return {
-        **{f"policy.{k}": v for k, v in learner.policy_module.state_dict().items()},
-        **learner.state_tensors(),
-    }
-
-
-def assert_same_state(a, b):
-    sa, sb = state(a), state(b)
-    assert sa.keys() == sb.keys()
-    for key in sa:
-        assert torch.equal(sa[key], sb[key]), key
-
-
 @pytest.mark.parametrize("env_id", SHORT)
 def test_same_seed_same_parameters(env_id):
     runs = [ACKTR(SHORT[env_id], seed=3) for _ in range(2)]
     for learner in runs:
         learner.learn(env_id, STEPS, progress=False)
     assert_same_state(*runs)
-    assert "kfac.actor.0.QA" in state(runs[0]) and "kfac.critic.0.G" in state(runs[0])
+    assert "kfac.actor.0.QA" in learner_state(runs[0]) and "kfac.critic.0.G" in learner_state(
+        runs[0]
+    )
     other = ACKTR(SHORT[env_id], seed=4)
     other.learn(env_id, STEPS, progress=False)
     assert not torch.equal(
-        state(other)["policy.net.0.weight"], state(runs[0])["policy.net.0.weight"]
+        learner_state(other)["policy.net.0.weight"], learner_state(runs[0])["policy.net.0.weight"]
     )
 
 

@@ -13,6 +13,7 @@ from apprentice.eval import evaluate
 from apprentice.rl import PPO, A2CConfig, PPOConfig, load_learner
 from apprentice.rl.common import standardize
 from apprentice.rl.ppo import clipped_surrogate, value_loss
+from learner_checks import assert_same_state, learner_state
 from toy_envs import ImageEnv, MultiDiscreteEnv
 
 # PPOConfig's schedules decay over each learn call, so the budget also sets the schedule.
@@ -42,22 +43,6 @@ def cartpole_score(policy, n_episodes=20):
 def cart_positions(policy):
     trajs = collect(policy, make_vec("CartPole-v1", 4), n_episodes=8, seed=1, deterministic=True)
     return np.concatenate([t.obs[:, 0] for t in trajs])
-
-
-def all_state(learner):
-    """Every tensor of a learner: policy weights and statistics, critics, optimizers, generators."""
-    out = {f"policy.{k}": v for k, v in learner.torch_policy.tensors().items()}
-    out.update(learner.state_tensors())
-    return out
-
-
-def assert_same_state(a, b):
-    sa, sb = all_state(a), all_state(b)
-    assert sa.keys() == sb.keys()
-    assert any(k.startswith("optimizer.") for k in sa)  # optimizer state is compared too
-    different = [k for k in sa if not torch.equal(sa[k], sb[k])]
-    assert not different, different
-    assert a.env_steps == b.env_steps and a.n_updates == b.n_updates
 
 
 @pytest.fixture(scope="module")
@@ -160,8 +145,8 @@ def test_same_seed_same_parameters():
         learner = PPO(SMALL, seed=seed)
         learner.learn("CartPole-v1", 1024, progress=False)
         runs.append(learner)
-    assert_same_state(runs[0], runs[1])
-    a, c = all_state(runs[0]), all_state(runs[2])
+    assert_same_state(runs[0], runs[1], optimizer_key="optimizer.")
+    a, c = learner_state(runs[0]), learner_state(runs[2])
     assert not torch.equal(a["policy.net.0.weight"], c["policy.net.0.weight"])
 
 
@@ -195,10 +180,10 @@ def test_checkpoint_continues_exactly(tmp_path, config):
     np.testing.assert_array_equal(
         alone.act(obs, deterministic=True), learner.policy.act(obs, deterministic=True)
     )
-    assert_same_state(learner, loaded)
+    assert_same_state(learner, loaded, optimizer_key="optimizer.")
     learner.learn("CartPole-v1", 512, progress=False)
     loaded.learn("CartPole-v1", 512, progress=False)
-    assert_same_state(learner, loaded)
+    assert_same_state(learner, loaded, optimizer_key="optimizer.")
     if config.normalize_obs:
         assert learner.obs_rms is not None and loaded.obs_rms is not None
         np.testing.assert_array_equal(learner.obs_rms.mean, loaded.obs_rms.mean)

@@ -17,6 +17,7 @@ from apprentice.rl.trpo import (
     surrogate,
     trust_region_step,
 )
+from learner_checks import assert_same_state, learner_state
 
 # -- exact tests ------------------------------------------------------------------------------
 
@@ -197,20 +198,6 @@ SHORT = {
 }
 
 
-def state(learner):
-    return {
-        **{f"policy.{k}": v for k, v in learner.policy_module.state_dict().items()},
-        **learner.state_tensors(),
-    }
-
-
-def assert_same_state(a, b):
-    sa, sb = state(a), state(b)
-    assert sa.keys() == sb.keys()
-    for key in sa:
-        assert torch.equal(sa[key], sb[key]), key
-
-
 @pytest.mark.parametrize("env_id", SHORT)
 def test_same_seed_same_parameters(env_id):
     runs = [TRPO(SHORT[env_id], seed=3) for _ in range(2)]
@@ -220,7 +207,7 @@ def test_same_seed_same_parameters(env_id):
     other = TRPO(SHORT[env_id], seed=4)
     other.learn(env_id, 256, progress=False)
     assert not torch.equal(
-        state(other)["policy.net.0.weight"], state(runs[0])["policy.net.0.weight"]
+        learner_state(other)["policy.net.0.weight"], learner_state(runs[0])["policy.net.0.weight"]
     )
 
 

@@ -1,0 +1,21 @@
+"""Checks shared by the learners' tests: a learner's whole state, compared tensor by tensor."""
+
+import torch
+
+
+def learner_state(learner):
+    """Every tensor of a learner: policy weights and statistics, critics, optimizers, generators."""
+    out = {f"policy.{k}": v for k, v in learner.policy.tensors().items()}
+    out.update(learner.state_tensors())
+    return out
+
+
+def assert_same_state(a, b, *, optimizer_key=None):
+    """Two learners hold identical state (and, given ``optimizer_key``, it covers that optimizer)."""
+    sa, sb = learner_state(a), learner_state(b)
+    assert sa.keys() == sb.keys()
+    if optimizer_key is not None:
+        assert any(k.startswith(optimizer_key) for k in sa)
+    different = [k for k in sa if not torch.equal(sa[k], sb[k])]
+    assert not different, different
+    assert a.env_steps == b.env_steps and a.n_updates == b.n_updates
