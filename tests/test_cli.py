@@ -667,6 +667,15 @@ def test_expert_train_resumes_an_interrupted_run(tmp_path: Path) -> None:
     assert read_json(run / "checkpoint" / "learner.json")["span"] is None  # finished
 
 
+def test_expert_train_over_a_run_interrupted_before_its_first_checkpoint(tmp_path: Path) -> None:
+    run = tmp_path / "run"
+    (run / "runs" / "ppo-early").mkdir(parents=True)  # all such a run leaves behind
+    args = ["expert", "train", "CartPole-v1", "--steps", "512", "--out", run, "--set", "n_envs=4"]
+    assert "--overwrite" in assert_user_error(run_cli(*args, cwd=tmp_path))
+    ok(run_cli(*args, "--overwrite", "--eval-episodes", "2", cwd=tmp_path))
+    assert read_json(run / "train.json")["algo"] == "ppo"
+
+
 def test_expert_config_lists_fields(tmp_path: Path) -> None:
     proc = ok(run_cli("expert", "config", "ppo", cwd=tmp_path))
     for field in ("clip_range", "n_epochs", "learning_rate", "normalize_obs"):

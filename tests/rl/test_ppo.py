@@ -367,3 +367,28 @@ def test_training_runs_on_the_configured_threads():
         "CartPole-v1", 256, callback=lambda *_: seen.append(torch.get_num_threads()), progress=False
     )
     assert seen[-1] == 1  # automatic: one thread for an MLP policy
+
+
+@pytest.mark.parametrize(
+    "change",
+    [
+        lambda state: state.pop("env_steps"),
+        lambda state: state.update(span="soon"),
+        lambda state: state.update(format_version=99),
+        lambda state: state.update(rng={"bit_generator": "nope"}),
+    ],
+    ids=["missing field", "bad span", "newer format", "bad generator"],
+)
+def test_corrupt_checkpoint_is_a_clear_data_error(tmp_path, change):
+    import json
+
+    from apprentice.errors import DataError
+
+    learner = PPO(SMALL, seed=0)
+    learner.learn("CartPole-v1", 256, progress=False)
+    folder = learner.save(tmp_path / "ckpt")
+    state = json.loads((folder / "learner.json").read_text())
+    change(state)
+    (folder / "learner.json").write_text(json.dumps(state))
+    with pytest.raises(DataError, match="learner.json"):
+        load_learner(folder)
