@@ -1,5 +1,6 @@
 """Checks shared by the learners' tests: a learner's whole state, compared tensor by tensor."""
 
+import numpy as np
 import torch
 
 
@@ -19,3 +20,11 @@ def assert_same_state(a, b, *, optimizer_key=None):
     different = [k for k in sa if not torch.equal(sa[k], sb[k])]
     assert not different, different
     assert a.env_steps == b.env_steps and a.n_updates == b.n_updates
+
+
+def assert_same_actions(a, b, n=64):
+    """Two policies pick the same most likely actions on ``n`` sampled observations."""
+    space = a.observation_space
+    space.seed(0)
+    obs = np.stack([space.sample() for _ in range(n)])
+    np.testing.assert_array_equal(a.act(obs, deterministic=True), b.act(obs, deterministic=True))

@@ -1,5 +1,4 @@
 import gymnasium as gym
-import numpy as np
 import pytest
 import torch
 from torch import nn
@@ -10,7 +9,7 @@ from apprentice.errors import UserError
 from apprentice.eval import evaluate
 from apprentice.rl.acktr import ACKTR, KFAC, ACKTRConfig, trust_region_lr
 from apprentice.rl.learner import load_learner
-from learner_checks import assert_same_state, learner_state
+from learner_checks import assert_same_actions, assert_same_state, learner_state
 from toy_envs import ImageEnv
 
 DAMPING = 0.1
@@ -221,12 +220,7 @@ def test_save_load_gives_identical_actions(tmp_path, env_id):
     learner.learn(env_id, STEPS, progress=False)
     loaded = load_learner(learner.save(tmp_path / "ckpt"))
     assert isinstance(loaded, ACKTR) and loaded.config == learner.config
-    space = learner.policy.observation_space
-    space.seed(0)
-    obs = np.stack([space.sample() for _ in range(64)])
-    np.testing.assert_array_equal(
-        learner.policy.act(obs, deterministic=True), loaded.policy.act(obs, deterministic=True)
-    )
+    assert_same_actions(learner.policy, loaded.policy)
 
 
 @pytest.mark.parametrize("env_id", SHORT)

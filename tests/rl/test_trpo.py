@@ -1,6 +1,5 @@
 import math
 
-import numpy as np
 import pytest
 import torch
 from torch import nn
@@ -17,7 +16,7 @@ from apprentice.rl.trpo import (
     surrogate,
     trust_region_step,
 )
-from learner_checks import assert_same_state, learner_state
+from learner_checks import assert_same_actions, assert_same_state, learner_state
 
 # -- exact tests ------------------------------------------------------------------------------
 
@@ -217,12 +216,7 @@ def test_save_load_gives_identical_actions(tmp_path, env_id):
     learner.learn(env_id, 256, progress=False)
     loaded = load_learner(learner.save(tmp_path / "ckpt"))
     assert isinstance(loaded, TRPO) and loaded.config == learner.config
-    space = learner.policy.observation_space
-    space.seed(0)
-    obs = np.stack([space.sample() for _ in range(64)])
-    np.testing.assert_array_equal(
-        learner.policy.act(obs, deterministic=True), loaded.policy.act(obs, deterministic=True)
-    )
+    assert_same_actions(learner.policy, loaded.policy)
 
 
 @pytest.mark.parametrize("env_id", SHORT)
