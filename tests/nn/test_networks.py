@@ -119,3 +119,60 @@ def test_too_small_images_give_a_clear_error():
         TorchPolicy(image((4, 4, 3)), spaces.Discrete(2))  # HWC: 4x4 with two 3x3 convs
     with pytest.raises(UserError, match="normalize_obs applies to vector"):
         TorchPolicy(image((12, 12, 3)), spaces.Discrete(2), normalize_obs=True)
+
+
+def test_small_cnn_is_seed_004s_network() -> None:
+    from apprentice.nn.networks import small_cnn
+
+    net = small_cnn((3, 40, 80), 2)
+    convs = [m for m in net if isinstance(m, torch.nn.Conv2d)]
+    assert [(c.out_channels, c.kernel_size) for c in convs] == [
+        (16, (5, 5)),
+        (32, (5, 5)),
+        (64, (5, 5)),
+    ]
+    assert sum(isinstance(m, torch.nn.BatchNorm2d) for m in net) == 3
+    assert sum(isinstance(m, torch.nn.LeakyReLU) for m in net) == 3
+    assert sum(isinstance(m, torch.nn.MaxPool2d) for m in net) == 3
+    assert net[-1].in_features == 12800  # 64 x 10 x 20: the seed's figure
+    assert net(torch.zeros(4, 3, 40, 80)).shape == (4, 2)
+    assert small_cnn((1, 40, 80), 2)(torch.zeros(2, 1, 40, 80)).shape == (2, 2)  # binary input
+
+
+def test_pilotnet_layers_and_its_minimum_size() -> None:
+    from apprentice.nn.networks import Rescale, pilotnet
+
+    net = pilotnet((3, 66, 200), 1)
+    assert isinstance(net[0], Rescale)
+    convs = [m for m in net if isinstance(m, torch.nn.Conv2d)]
+    assert [(c.out_channels, c.kernel_size[0], c.stride[0]) for c in convs] == [
+        (24, 5, 2),
+        (36, 5, 2),
+        (48, 5, 2),
+        (64, 3, 1),
+        (64, 3, 1),
+    ]
+    head = [m for m in net[-1] if isinstance(m, torch.nn.Linear)]
+    assert [(m.in_features, m.out_features) for m in head] == [
+        (1152, 100),
+        (100, 50),
+        (50, 10),
+        (10, 1),
+    ]
+    assert net(torch.rand(2, 3, 66, 200)).shape == (2, 1)
+    with pytest.raises(UserError, match="at least 61x61"):
+        pilotnet((3, 40, 80), 1)
+
+
+def test_named_architecture_checks_the_observation_space() -> None:
+    from apprentice.nn.networks import named_architecture
+
+    image = spaces.Box(0, 255, (66, 200, 3), np.uint8)
+    vector = spaces.Box(-1, 1, (4,), np.float32)
+    assert named_architecture(image, "pilotnet") == {"network": "pilotnet"}
+    assert named_architecture(vector, "auto")["network"] == "mlp"
+    assert named_architecture(image, "auto")["network"] == "cnn"
+    with pytest.raises(UserError, match="needs image observations"):
+        named_architecture(vector, "small-cnn")
+    with pytest.raises(UserError, match="not one of"):
+        named_architecture(vector, "resnet")

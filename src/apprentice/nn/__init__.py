@@ -4,6 +4,7 @@ from apprentice.nn.policy import FunctionPolicy, Policy, RandomPolicy, load_poli
 
 __all__ = [
     "FunctionPolicy",
+    "MixturePolicy",
     "Policy",
     "RandomPolicy",
     "TorchPolicy",
@@ -18,4 +19,8 @@ def __getattr__(name: str) -> object:
         from apprentice.nn.torch_policy import TorchPolicy
 
         return TorchPolicy
+    if name == "MixturePolicy":
+        from apprentice.nn.mixture import MixturePolicy
+
+        return MixturePolicy
     raise AttributeError(name)

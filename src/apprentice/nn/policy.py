@@ -37,6 +37,7 @@ _LOADERS: dict[str, Loader] = {}
 _PROVIDERS = {
     "torch": "apprentice.nn.torch_policy",
     "q": "apprentice.nn.q_policy",
+    "mixture": "apprentice.nn.mixture",
     "scripted": "apprentice.experts.scripted",
 }
 

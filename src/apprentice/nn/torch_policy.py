@@ -62,7 +62,11 @@ class ObservationEncoder:
         self, obs: np.ndarray | torch.Tensor, stats: tuple[torch.Tensor, torch.Tensor] | None
     ) -> torch.Tensor:
         """Encoded batch; ``stats = (mean, var)`` standardises vector observations."""
-        x = obs if isinstance(obs, torch.Tensor) else torch.from_numpy(np.ascontiguousarray(obs))
+        if isinstance(obs, torch.Tensor):
+            x = obs
+        else:
+            array = np.ascontiguousarray(obs)
+            x = torch.from_numpy(array if array.flags.writeable else array.copy())
         space = self.space
         if isinstance(space, spaces.Discrete):
             return nn.functional.one_hot(x.long() - int(space.start), int(space.n)).float()
@@ -146,6 +150,7 @@ class TorchPolicy(Policy):
         log_std = torch.full((n_out,), float(log_std_init)) if box else None
         obs_dim = flat_dim(observation_space.shape or ()) if normalize_obs else None
         self.module = PolicyModule(net, log_std, obs_dim)
+        self.module.eval()  # acting mode (batch norm uses its running statistics); BC trains in train()
         self._generator = torch.Generator()
         self.seed(seed)
 
@@ -178,7 +183,11 @@ class TorchPolicy(Policy):
 
     def dist_params(self, obs: np.ndarray | torch.Tensor) -> torch.Tensor:
         """Distribution parameters per observation (logits, or ``[mean, log_std]``)."""
-        out: torch.Tensor = self.module(self.encode(obs))
+        return self.params_of_input(self.encode(obs))
+
+    def params_of_input(self, x: torch.Tensor) -> torch.Tensor:
+        """Distribution parameters for an already encoded batch (see :meth:`encode`)."""
+        out: torch.Tensor = self.module(x)
         log_std = self.module.log_std
         if log_std is None:
             return out
@@ -233,21 +242,29 @@ class TorchPolicy(Policy):
         """The module's state dict."""
         return dict(self.module.state_dict())
 
+    def copy(self) -> TorchPolicy:
+        """An independent policy with the same architecture and weights."""
+        return TorchPolicy.from_saved(
+            self.config(), self.tensors(), self.observation_space, self.action_space
+        )
 
-def _load(
-    config: Mapping[str, Any],
-    tensors: Mapping[str, Any],
-    observation_space: gym.Space[Any],
-    action_space: gym.Space[Any],
-) -> TorchPolicy:
-    policy = TorchPolicy(
-        observation_space,
-        action_space,
-        architecture=config.get("architecture"),
-        normalize_obs=bool(config.get("normalize_obs", False)),
-    )
-    load_weights(policy.module, tensors)
-    return policy
+    @classmethod
+    def from_saved(
+        cls,
+        config: Mapping[str, Any],
+        tensors: Mapping[str, Any],
+        observation_space: gym.Space[Any],
+        action_space: gym.Space[Any],
+    ) -> TorchPolicy:
+        """Rebuild a policy from its :meth:`config` and :meth:`tensors` (what ``load_policy`` does)."""
+        policy = cls(
+            observation_space,
+            action_space,
+            architecture=config.get("architecture"),
+            normalize_obs=bool(config.get("normalize_obs", False)),
+        )
+        load_weights(policy.module, tensors)
+        return policy
 
 
-register_kind("torch", _load)
+register_kind("torch", TorchPolicy.from_saved)
