@@ -20,13 +20,19 @@ def resolve_expert(
     *,
     seed: int | None = None,
 ) -> Policy:
-    """The policy named by ``spec``: ``random``, ``scripted:NAME``, a policy folder or a training run.
+    """The policy named by ``spec``: random, scripted:NAME, human, a policy folder or a run.
 
-    The policy is checked against the environment's spaces.
+    ``human`` is a person answering at the keyboard (:class:`~apprentice.experts.human.
+    KeyboardExpert`); a run is a folder ``apprentice expert train`` wrote. The policy is checked
+    against the environment's spaces.
     """
     from apprentice.errors import UserError
 
     text = os.fspath(spec)
+    if text == "human":
+        from apprentice.experts.human import KeyboardExpert
+
+        return KeyboardExpert(observation_space, action_space)
     if text == "random":
         return RandomPolicy(observation_space, action_space, seed=seed)
     if text.startswith("scripted:"):

@@ -294,6 +294,9 @@ class RolloutCollector:
         self.prev_done = np.zeros(self.n_envs, dtype=bool)
         self.stats = EpisodeStats(self.n_envs)
         self.obs_rms: RunningMeanStd | None = None
+        self.acting_valid = np.ones(self.n_envs, dtype=bool)
+        """During :meth:`collect`: which copies' current step is a real one (False for a
+        ``NEXT_STEP`` reset step, whose action the env ignores), for ``act`` to read."""
 
     def collect(self, act: Callable[[np.ndarray], tuple[Any, np.ndarray]], n_steps: int) -> Rollout:
         """``n_steps`` vector steps; ``act(obs)`` gives ``(action for the learner, env action)``.
@@ -314,10 +317,11 @@ class RolloutCollector:
         with torch.no_grad():
             for t in range(n_steps):
                 obs_buf[t] = obs
+                step_valid = np.ones(n, dtype=bool) if self.same_step else ~prev_done
+                self.acting_valid = step_valid
                 a, env_a = act(obs)
                 obs, r, term, trunc, info = env.step(env_a)
                 done = term | trunc
-                step_valid = np.ones(n, dtype=bool) if self.same_step else ~prev_done
                 rewards[t], terminated[t], truncated[t], valid[t] = r, term, trunc, step_valid
                 if self.same_step and done.any():
                     for i in np.flatnonzero(done):
