@@ -694,10 +694,14 @@ def _check_quickstart(proc: subprocess.CompletedProcess[str], out: Path) -> None
 
     results = read_json(out / "results.json")
     rows = {row["policy"].split()[0]: row for row in results["rows"]}
-    assert set(rows) == {"random", "expert"}
+    assert set(rows) == {"random", "expert", "bc", "dagger"}
     assert rows["random"]["normalized"] == 0.0
     assert rows["expert"]["normalized"] == 1.0
     assert rows["expert"]["return"] >= 475.0  # PPO trained by the quickstart
+    for name in ("bc", "dagger"):  # imitators of the 10 demonstrations, saved beside the expert
+        assert rows[name]["normalized"] >= 0.9, rows[name]
+        assert rows[name]["train_s"] > 0
+        assert (out / name / "config.json").is_file()
     assert rows["random"]["return"] < rows["expert"]["return"]
     assert results["demos"]["episodes"] == 10
 

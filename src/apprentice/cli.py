@@ -7,6 +7,7 @@ DATASET`` for what it reads; an expert is a policy folder, ``random`` or ``scrip
 
 from __future__ import annotations
 
+import os
 import sys
 import warnings
 from pathlib import Path
@@ -58,6 +59,16 @@ JsonOut = Annotated[
     Path | None, typer.Option("--json", help="Also write the figures as JSON here.")
 ]
 Quiet = Annotated[bool, typer.Option("--quiet", "-q", help="No progress bars.")]
+Overrides = Annotated[
+    list[str] | None,
+    typer.Option(
+        "--set",
+        help="Override a config field, FIELD=VALUE (repeatable; a nested one as bc.FIELD); "
+        "`apprentice expert config ALGO` and `apprentice train config ALGO` list them.",
+    ),
+]
+RunSeed = Annotated[int | None, typer.Option(help="Seed of everything random [default: 0].")]
+EvalEpisodes = Annotated[int, typer.Option(min=1, help="Episodes of the final evaluation.")]
 
 
 def _version(value: bool) -> None:
@@ -328,17 +339,8 @@ def expert_train(
     steps: Annotated[
         int | None, typer.Option(min=1, help="Environment steps to train for [default: 100000].")
     ] = None,
-    set_: Annotated[
-        list[str] | None,
-        typer.Option(
-            "--set",
-            help="Override a config field, FIELD=VALUE (repeatable); "
-            "`apprentice expert config ALGO` lists them.",
-        ),
-    ] = None,
-    seed: Annotated[
-        int | None, typer.Option(help="Seed of everything random [default: 0].")
-    ] = None,
+    set_: Overrides = None,
+    seed: RunSeed = None,
     resume: Annotated[
         bool, typer.Option(help="Finish the interrupted run whose checkpoint is in --out.")
     ] = False,
@@ -348,9 +350,7 @@ def expert_train(
     checkpoint_every: Annotated[
         int, typer.Option(min=1, help="Save a resumable checkpoint every this many steps.")
     ] = 50_000,
-    eval_episodes: Annotated[
-        int, typer.Option(min=1, help="Episodes of the final evaluation.")
-    ] = 20,
+    eval_episodes: EvalEpisodes = 20,
     json_out: JsonOut = None,
     quiet: Quiet = False,
 ) -> None:
@@ -393,19 +393,120 @@ def expert_config(
     algo: Annotated[str, typer.Argument(help="ppo, trpo, a2c, acktr or dqn.")],
 ) -> None:
     """List an algorithm's config fields with their defaults (set them with --set)."""
-    from rich.table import Table
-
     from apprentice.rl.train import describe_config
 
-    table = Table(title=f"{algo} config")
+    _print_fields(f"{algo} config", describe_config(algo))
+
+
+app.add_typer(expert_app, name="expert")
+
+
+train_app = typer.Typer(
+    help="Learn a policy from demonstrations: bc, dagger (data aggregation), smile (policy "
+    "aggregation). `apprentice train config ALGO` lists an algorithm's settings.",
+    no_args_is_help=True,
+)
+
+_TRAIN_HELP = {
+    "bc": "Behaviour cloning: supervised learning of the demonstrated actions.",
+    "dagger": "DAgger: the learner drives, the expert labels the states it visits, all data is "
+    "aggregated and the policy retrained each round.",
+    "smile": "Policy aggregation (SMILe): each round's policy is trained on that round's labels "
+    "and blended into a mixture with the previous ones.",
+}
+
+
+def _train_command(algo: str) -> Any:
+    def command(
+        out: Annotated[
+            Path, typer.Option(help="Folder for policy/, runs/, train.json (and rounds/).")
+        ],
+        env: Annotated[
+            str | None, typer.Argument(help="Gymnasium environment id, e.g. CartPole-v1.")
+        ] = None,
+        demos: Annotated[
+            str | None, typer.Option(help="Dataset folder or Minari id of the demonstrations.")
+        ] = None,
+        expert: Annotated[
+            str | None,
+            typer.Option(
+                help="Policy folder, scripted:NAME or human: labels the rounds of dagger/smile "
+                "(default: the expert the dataset names) and sets the normalized score."
+            ),
+        ] = None,
+        set_: Overrides = None,
+        seed: RunSeed = None,
+        resume: Annotated[
+            bool, typer.Option(help="Continue the interrupted dagger/smile run in --out.")
+        ] = False,
+        overwrite: Annotated[bool, typer.Option(help="Replace a run already in --out.")] = False,
+        eval_episodes: EvalEpisodes = 20,
+        json_out: JsonOut = None,
+        quiet: Quiet = False,
+    ) -> None:
+        _check_json(json_out)
+        from apprentice.il.train import train_imitation
+
+        summary = train_imitation(
+            algo,
+            env,
+            out,
+            demos=demos,
+            expert=expert,
+            overrides=set_ or (),
+            seed=seed,
+            resume=resume,
+            overwrite=overwrite,
+            eval_episodes=eval_episodes,
+            progress=not quiet,
+        )
+        ev = summary["eval"]
+        norm = "" if ev["normalized"] is None else f", normalized {ev['normalized']:.3f}"
+        rounds = summary.get("rounds")
+        what = (
+            f"{len(rounds) - 1} rounds, {summary['env_steps']} env steps"
+            if rounds
+            else f"{summary['bc']['epochs']} epochs"
+        )
+        console.print(
+            f"{algo} on {summary['env_id']}: {summary['demos']['steps']} demonstrated steps, "
+            f"{what}, {summary['train_s']:.1f} s; mean return {ev['mean_return']:.2f} "
+            f"± {ev['std_return']:.2f} over {ev['episodes']} episodes{norm}; "
+            f"policy in {summary['policy']}"
+        )
+        _write_json(summary, json_out)
+
+    command.__doc__ = _TRAIN_HELP[algo]
+    return command
+
+
+for _algo in ("bc", "dagger", "smile"):
+    train_app.command(_algo)(_train_command(_algo))
+
+
+@train_app.command("config")
+def train_config(
+    algo: Annotated[str, typer.Argument(help="bc, dagger or smile.")],
+) -> None:
+    """List an algorithm's config fields with their defaults (set them with --set)."""
+    from apprentice.il.train import config_class
+    from apprentice.rl.train import describe_fields
+
+    _print_fields(f"{algo} config", describe_fields(config_class(algo)))
+
+
+def _print_fields(title: str, rows: list[tuple[str, str, str]]) -> None:
+    from rich.table import Table
+
+    table = Table(title=title)
     for column in ("field", "default", "meaning"):
         table.add_column(column)
-    for name, default, doc in describe_config(algo):
+    for name, default, doc in rows:
         table.add_row(name, default, doc)
     console.print(table)
 
 
-app.add_typer(expert_app, name="expert")
+app.add_typer(train_app, name="train")
 
 
 @app.command("eval")
@@ -499,6 +600,11 @@ def _fail(message: str) -> None:
 
 def main(argv: list[str] | None = None) -> None:
     """Entry point of the ``apprentice`` console script."""
+    # One torch thread unless the user says otherwise: the networks here are small, one thread
+    # runs them fastest, and two threads per process slow to a crawl when another process keeps
+    # a core busy (60x on the quickstart's evaluations, measured on this project's 2-core
+    # machine). Learners with a ``threads`` field still set their own count.
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
     command = typer.main.get_command(app)
     try:
         code = command.main(args=argv, prog_name="apprentice", standalone_mode=False)

@@ -40,6 +40,9 @@ class QuickstartConfig:
     n_demos: int = 10
     """Number of expert episodes recorded as demonstrations."""
 
+    dagger_rounds: int = 2
+    """DAgger rounds after its initial behaviour cloning."""
+
     eval_episodes: int = 50
     """Episodes per policy evaluation."""
 
@@ -58,8 +61,10 @@ def run_quickstart(config: QuickstartConfig, *, progress: bool = True) -> dict[s
 
     The same is written to ``out/results.json``; TensorBoard events go to ``out/runs``.
     """
-    if config.n_demos < 1 or config.eval_episodes < 1 or config.expert_steps < 1:
-        raise UserError("quickstart: n_demos, eval_episodes and expert_steps must be at least 1")
+    if min(config.n_demos, config.eval_episodes, config.expert_steps, config.dagger_rounds) < 1:
+        raise UserError(
+            "quickstart: n_demos, eval_episodes, expert_steps and dagger_rounds must be at least 1"
+        )
     out = Path(config.out)
     out.mkdir(parents=True, exist_ok=True)
     env = make_vec(config.env_id, config.n_envs)
@@ -100,6 +105,7 @@ def run_quickstart(config: QuickstartConfig, *, progress: bool = True) -> dict[s
             policies: list[tuple[str, Policy, float]] = [
                 ("random", RandomPolicy(obs_space, act_space, seed=config.seed), 0.0),
                 ("expert", expert, expert_train_s),
+                *_imitators(config, dataset, expert, env, log, progress),
             ]
             results = []
             for name, policy, train_time in policies:
@@ -147,6 +153,30 @@ def run_quickstart(config: QuickstartConfig, *, progress: bool = True) -> dict[s
     }
     (out / "results.json").write_text(json.dumps(summary, indent=2, default=str) + "\n")
     return summary
+
+
+def _imitators(
+    config: QuickstartConfig,
+    dataset: Dataset,
+    expert: Policy,
+    env: VectorEnv,
+    log: RunLog,
+    progress: bool,
+) -> list[tuple[str, Policy, float]]:
+    """BC and DAgger trained on the demonstrations; each saved to out/NAME."""
+    from apprentice.il import BC, DAggerConfig, dagger
+
+    out = Path(config.out)
+    start = time.perf_counter()
+    bc = BC(dataset.metadata.observation_space, dataset.metadata.action_space, seed=config.seed)
+    bc.fit(dataset, log=log, progress=progress)
+    bc_s = time.perf_counter() - start
+    rounds = DAggerConfig(rounds=config.dagger_rounds, n_envs=env.num_envs)
+    result = dagger(env, dataset, expert, rounds, seed=config.seed, progress=progress)
+    trained = [("bc", bc.policy, bc_s), ("dagger", result.policy, result.train_s)]
+    for name, policy, _ in trained:
+        policy.save(out / name, overwrite=(out / name / "config.json").is_file())
+    return trained
 
 
 def _expert(

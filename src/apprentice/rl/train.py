@@ -35,22 +35,40 @@ def learner_class(algo: str) -> type[Learner]:
     return LEARNERS[algo]
 
 
-def parse_overrides(config_class: type[Any], items: Sequence[str]) -> dict[str, Any]:
-    """``["field=value", ...]`` -> typed keyword arguments for ``config_class``."""
+def parse_overrides(
+    config_class: type[Any], items: Sequence[str], prefix: str = ""
+) -> dict[str, Any]:
+    """``["field=value", ...]`` -> typed keyword arguments for ``config_class``.
+
+    A field that is itself a config is set by a dotted name, ``bc.learning_rate=1e-4``; its
+    keyword argument is then a whole config with that field changed.
+    """
     hints = typing.get_type_hints(config_class)
     names = {f.name for f in dataclasses.fields(config_class)}
     out: dict[str, Any] = {}
+    nested: dict[str, list[str]] = {}
     for item in items:
         key, sep, text = item.partition("=")
         key = key.strip().replace("-", "_")
+        shown = prefix + item
         if not sep:
-            raise UserError(f"--set {item!r}: write FIELD=VALUE, e.g. --set learning_rate=3e-4")
-        if key not in names:
+            raise UserError(f"--set {shown!r}: write FIELD=VALUE, e.g. --set learning_rate=3e-4")
+        head, dot, rest = key.partition(".")
+        if head not in names or (dot and not dataclasses.is_dataclass(hints[head])):
             raise UserError(
-                f"--set {item!r}: {config_class.__name__} has no field {key!r}; "
+                f"--set {shown!r}: {config_class.__name__} has no field {key!r}; "
                 f"fields: {', '.join(sorted(names))}"
             )
-        out[key] = _convert(hints[key], text.strip(), item)
+        if dot:
+            nested.setdefault(head, []).append(f"{rest}={text}")
+        else:
+            out[key] = _convert(hints[key], text.strip(), shown)
+    for head, sub in nested.items():
+        sub_class = hints[head]
+        try:
+            out[head] = sub_class(**parse_overrides(sub_class, sub, f"{prefix}{head}."))
+        except TypeError as exc:
+            raise UserError(f"--set {prefix}{head}.*: {exc}") from exc
     return out
 
 
@@ -75,10 +93,14 @@ def _convert(hint: Any, text: str, item: str) -> Any:
 
 def describe_config(algo: str) -> list[tuple[str, str, str]]:
     """``(field, default, help)`` for each field of an algorithm's config."""
+    return describe_fields(learner_class(algo).config_class)
+
+
+def describe_fields(cls: type[Any], prefix: str = "") -> list[tuple[str, str, str]]:
+    """``(field, default, help)`` per field of config class ``cls``; nested configs dotted."""
     import ast
     import inspect
 
-    cls = learner_class(algo).config_class
     docs: dict[str, str] = {}
     for klass in reversed(cls.__mro__):
         try:
@@ -95,10 +117,14 @@ def describe_config(algo: str) -> list[tuple[str, str, str]]:
             ):
                 docs[node.target.id] = " ".join(str(nxt.value.value).split())
     default = cls()
-    return [
-        (f.name, repr(getattr(default, f.name)), docs.get(f.name, ""))
-        for f in dataclasses.fields(cls)
-    ]
+    out: list[tuple[str, str, str]] = []
+    for f in dataclasses.fields(cls):
+        value = getattr(default, f.name)
+        if dataclasses.is_dataclass(value):
+            out += describe_fields(type(value), f"{prefix}{f.name}.")
+        else:
+            out.append((prefix + f.name, repr(value), docs.get(f.name, "")))
+    return out
 
 
 RUN_ENTRIES = {"policy", "checkpoint", "runs", "train.json"}

@@ -1,0 +1,271 @@
+"""Training an imitation learner into a folder: what ``apprentice train bc|dagger|smile`` calls.
+
+The folder ``out`` holds::
+
+    out/policy/      the learned policy (load_policy; a mixture for smile)
+    out/rounds/      dagger and smile: every round's labeled data and policy (for --resume)
+    out/runs/        TensorBoard events (BC losses per epoch, figures per round)
+    out/args.json    the command's arguments, so that --resume needs only --out
+    out/train.json   config, data, wall time, per-round figures and the final evaluation
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import shutil
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from apprentice.errors import UserError
+
+RUN_ENTRIES = {"policy", "rounds", "runs", "args.json", "train.json"}
+"""What ``train_imitation`` writes into a run folder."""
+
+
+def config_class(algo: str) -> type[Any]:
+    """The config class of an imitation algorithm."""
+    from apprentice.il import BCConfig, DAggerConfig, SMILeConfig
+
+    classes: dict[str, type[Any]] = {"bc": BCConfig, "dagger": DAggerConfig, "smile": SMILeConfig}
+    if algo not in classes:
+        raise UserError(f"unknown imitation algorithm {algo!r}; choose one of {', '.join(classes)}")
+    return classes[algo]
+
+
+def train_imitation(
+    algo: str,
+    env_id: str | None,
+    out: str | Path,
+    *,
+    demos: str | None = None,
+    expert: str | None = None,
+    overrides: Sequence[str] = (),
+    seed: int | None = None,
+    resume: bool = False,
+    overwrite: bool = False,
+    eval_episodes: int = 20,
+    progress: bool = True,
+) -> dict[str, Any]:
+    """Train ``algo`` on ``demos`` in ``env_id`` into ``out``; return what ``train.json`` holds.
+
+    ``expert`` labels DAgger's and SMILe's rounds (default: the expert the dataset names) and
+    sets the normalized score's reference; BC runs without one. With ``resume``, an interrupted
+    dagger or smile run in ``out`` continues after its last finished round, with the arguments
+    saved in ``out/args.json`` (arguments given again must be the same).
+    """
+    from apprentice.data import load_dataset
+    from apprentice.rl.train import parse_overrides
+
+    cls = config_class(algo)
+    folder = Path(out)
+    if eval_episodes < 1:
+        raise UserError("--eval-episodes must be at least 1")
+    if resume and overwrite:
+        raise UserError("give --resume (continue the run in --out) or --overwrite (replace it)")
+    given = {
+        "algo": algo,
+        "env": env_id,
+        "demos": _absolute(demos),
+        "expert": expert,
+        "set": list(overrides),
+        "seed": seed,
+        "eval_episodes": eval_episodes if not resume or eval_episodes != 20 else None,
+    }
+    args = _arguments(folder, given, resume=resume, overwrite=overwrite)
+    if args["demos"] is None:
+        raise UserError("--demos is required: the dataset of demonstrations to learn from")
+    if args["env"] is None:
+        raise UserError(
+            "give the environment id, e.g. `apprentice train bc CartPole-v1 --demos ...`"
+        )
+    try:
+        config = cls(**parse_overrides(cls, args["set"]))
+    except TypeError as exc:
+        raise UserError(f"--set: {exc}") from exc
+    dataset = load_dataset(args["demos"])
+    expert_spec = args["expert"] or (dataset.metadata.expert if algo != "bc" else None)
+    if algo != "bc" and not expert_spec:
+        raise UserError(
+            f"{algo} asks an expert to label the states the learner visits: give --expert "
+            "(a policy folder, scripted:NAME or human); the dataset names none"
+        )
+    if expert_spec == "human" and getattr(config, "n_envs", 1) != 1:
+        config = dataclasses.replace(config, n_envs=1)  # a person labels one game at a time
+    _check(args["env"], dataset, config if algo == "bc" else config.bc)
+    if not resume:  # a mistake found above leaves nothing behind
+        _clear(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    (folder / "args.json").write_text(json.dumps(args, indent=2) + "\n")
+    summary = _run(
+        algo, config, args, dataset, expert_spec, folder, int(args["eval_episodes"]), progress
+    )
+    (folder / "train.json").write_text(json.dumps(summary, indent=2, default=str) + "\n")
+    return summary
+
+
+def _absolute(demos: str | None) -> str | None:
+    """A dataset folder as an absolute path (so --resume works from anywhere); ids unchanged."""
+    if demos is not None and Path(demos).exists():
+        return str(Path(demos).resolve())
+    return demos
+
+
+def _check(env_id: str, dataset: Any, bc_config: Any) -> None:
+    """Errors the run would hit later: the env, the dataset and the BC settings disagree."""
+    from apprentice.envs import make_vec
+    from apprentice.il.bc import resolve_loss
+    from apprentice.nn.networks import named_architecture
+    from apprentice.rl.common import check_spaces
+
+    meta = dataset.metadata
+    env = make_vec(env_id, 1)
+    try:
+        check_spaces(env, meta.observation_space, meta.action_space)
+    except UserError as exc:
+        raise UserError(f"{env_id} does not match the demonstrations: {exc}") from exc
+    finally:
+        env.close()
+    resolve_loss(bc_config.loss, meta.action_space)
+    named_architecture(meta.observation_space, bc_config.network)
+
+
+def _arguments(
+    folder: Path, given: dict[str, Any], *, resume: bool, overwrite: bool
+) -> dict[str, Any]:
+    """The run's arguments: ``given``, or with ``resume`` those saved in ``folder``."""
+    entries = {p.name for p in folder.iterdir()} if folder.is_dir() else set()
+    if folder.exists() and not folder.is_dir():
+        raise UserError(f"{folder}: is a file; give --out a folder")
+    if resume:
+        if given["algo"] == "bc":
+            raise UserError("--resume continues dagger and smile runs; a bc run has no rounds")
+        file = folder / "args.json"
+        if not file.is_file():
+            raise UserError(f"{folder}: no interrupted run to resume (no args.json)")
+        if (folder / "train.json").is_file():
+            raise UserError(
+                f"{folder}: the run there is finished, nothing to resume; pass --overwrite to "
+                "train it again"
+            )
+        saved: dict[str, Any] = json.loads(file.read_text())
+        for key, value in given.items():
+            if value not in (None, []) and value != saved.get(key):
+                raise UserError(
+                    f"--resume: the run in {folder} was started with {key} {saved.get(key)!r}, "
+                    f"not {value!r}; drop the option or start a new run"
+                )
+        return saved
+    if entries and not overwrite:
+        raise UserError(
+            f"{folder}: already exists; choose another --out, pass --overwrite"
+            + (", or --resume to continue the run saved there" if "rounds" in entries else "")
+        )
+    if entries - RUN_ENTRIES:
+        raise UserError(f"{folder}: exists and was not written by apprentice train; not replaced")
+    return {**given, "seed": 0 if given["seed"] is None else given["seed"]}
+
+
+def _clear(folder: Path) -> None:
+    """Remove a previous run's entries (``--overwrite``): never leave a mix of two runs."""
+    for path in folder.iterdir() if folder.is_dir() else ():
+        if path.is_dir():
+            shutil.rmtree(path)
+        else:
+            path.unlink()
+
+
+def _run(
+    algo: str,
+    config: Any,
+    args: dict[str, Any],
+    dataset: Any,
+    expert_spec: str | None,
+    folder: Path,
+    eval_episodes: int,
+    progress: bool,
+) -> dict[str, Any]:
+    from apprentice.envs import make_vec
+    from apprentice.eval import References, evaluate, normalized_score
+    from apprentice.experts import resolve_expert
+    from apprentice.il import BC, dagger, smile
+    from apprentice.il.interactive import fingerprint
+    from apprentice.nn import RandomPolicy
+    from apprentice.runlog import RunLog
+
+    env_id, seed = args["env"], int(args["seed"])
+    meta = dataset.metadata
+    eval_env = make_vec(env_id, min(8, eval_episodes))
+    expert = None
+    if expert_spec is not None:
+        expert = resolve_expert(
+            expert_spec, eval_env.single_observation_space, eval_env.single_action_space, seed=seed
+        )
+    record: dict[str, Any] = {}
+    log_dir = folder / "runs" / time.strftime(f"{algo}-%Y%m%d-%H%M%S")
+    start = time.perf_counter()
+    try:
+        with RunLog(log_dir) as log:
+            if algo == "bc":
+                bc = BC(meta.observation_space, meta.action_space, config, seed=seed)
+                report = bc.fit(dataset, log=log, progress=progress)
+                policy: Any = bc.policy
+                record["bc"] = report.to_dict()
+                env_steps = 0
+            else:
+                assert expert is not None
+                env = make_vec(env_id, config.n_envs)
+                try:
+                    run = dagger if algo == "dagger" else smile
+                    result = run(
+                        env,
+                        dataset,
+                        expert,
+                        config,
+                        seed=seed,
+                        folder=folder / "rounds",
+                        log=log,
+                        progress=progress,
+                    )
+                finally:
+                    env.close()
+                policy = result.policy
+                record["rounds"] = list(result.rounds)
+                env_steps = result.env_steps
+        train_s = time.perf_counter() - start
+        policy.save(folder / "policy", overwrite=(folder / "policy").exists())
+        learned = evaluate(
+            policy, eval_env, eval_episodes, seed=seed + 1, deterministic=True, progress=progress
+        )
+        refs = None
+        if expert is not None and expert_spec != "human":
+            space = (eval_env.single_observation_space, eval_env.single_action_space)
+            rnd = evaluate(RandomPolicy(*space, seed=seed), eval_env, eval_episodes, seed=seed + 1)
+            exp = evaluate(expert, eval_env, eval_episodes, seed=seed + 1, deterministic=True)
+            if exp.mean_return != rnd.mean_return:
+                refs = References(random=rnd.mean_return, expert=exp.mean_return)
+    finally:
+        eval_env.close()
+    return {
+        "algo": algo,
+        "env_id": env_id,
+        "demos": {"path": str(args["demos"]), **fingerprint(dataset)},
+        "expert": expert_spec,
+        "seed": seed,
+        "config": dataclasses.asdict(config),
+        "train_s": train_s,
+        "env_steps": env_steps,
+        **record,
+        "eval": {
+            "episodes": learned.n_episodes,
+            "mean_return": learned.mean_return,
+            "std_return": learned.std_return,
+            "normalized": None if refs is None else normalized_score(learned.mean_return, refs),
+            "references": None if refs is None else dataclasses.asdict(refs),
+            "deterministic": True,
+        },
+        "policy": str(folder / "policy"),
+        "log_dir": str(log_dir),
+    }
