@@ -56,9 +56,9 @@ class BCConfig:
     """Behaviour cloning settings.
 
     The recipe is seed 004's, but its step size, batch and patience (1e-4, 32, 20) were chosen
-    for tens of thousands of camera frames. The defaults here suit classic-control
-    demonstrations (hundreds to thousands of pairs), on which seed 004's settings reach the same
-    scores only after several times as many gradient steps; use them for large image datasets.
+    for tens of thousands of camera frames. The defaults here are tuned on classic-control
+    demonstrations (hundreds to thousands of pairs, ``benchmarks/bc_dagger.py``); set seed
+    004's for large image datasets.
     """
 
     loss: str = "auto"
