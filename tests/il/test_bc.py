@@ -15,7 +15,7 @@ from apprentice.errors import UserError
 from apprentice.eval import References, evaluate
 from apprentice.experts import scripted_expert
 from apprentice.il import BC, BCConfig, bc_loss
-from apprentice.nn import load_policy
+from apprentice.nn import Policy, load_policy
 from apprentice.nn.torch_policy import TorchPolicy
 
 LINEAR = {"network": "mlp", "hidden_sizes": [], "activation": "tanh"}
@@ -69,17 +69,19 @@ def _cartpole_demos(n: int, seed: int = 0) -> Dataset:
     return Dataset.from_trajectories(trajs, env=env, expert="scripted:cartpole")
 
 
-def test_bc_from_ten_cartpole_trajectories_reaches_expert_level() -> None:
-    demos = _cartpole_demos(10)
+def test_bc_from_ten_cartpole_trajectories_reaches_expert_level(ppo_cartpole: Policy) -> None:
     env = gym.make_vec("CartPole-v1", num_envs=8)
+    trajs = collect(ppo_cartpole, env, n_episodes=10, seed=0, deterministic=True)
+    demos = Dataset.from_trajectories(trajs, env=env, expert="ppo")
+    assert demos.n_steps >= 4900  # the PPO expert's episodes last (nearly) 500 steps
     bc = BC(env.single_observation_space, env.single_action_space, seed=0)
     report = bc.fit(demos, progress=False)
     result = evaluate(
         bc.policy, env, 20, seed=1, deterministic=True, references=References(22.0, 500.0)
     )
     assert result.normalized is not None and result.normalized >= 0.9
-    assert report.n_train + report.n_val == demos.n_steps == 5000
-    assert report.n_val == 1000
+    assert report.n_train + report.n_val == demos.n_steps
+    assert report.n_val == round(0.2 * demos.n_steps)
     # the weights kept are those of the best validation epoch
     assert report.val_loss == min(v for _, v in report.history if v is not None)
 

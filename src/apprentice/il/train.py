@@ -92,8 +92,10 @@ def train_imitation(
             f"{algo} asks an expert to label the states the learner visits: give --expert "
             "(a policy folder, scripted:NAME or human); the dataset names none"
         )
-    if expert_spec == "human" and getattr(config, "n_envs", 1) != 1:
-        config = dataclasses.replace(config, n_envs=1)  # a person labels one game at a time
+    if expert_spec == "human":
+        if getattr(config, "n_envs", 1) != 1:
+            config = dataclasses.replace(config, n_envs=1)  # a person labels one game at a time
+        progress = False  # a live progress bar would overwrite the questions at the terminal
     _check(args["env"], dataset, config if algo == "bc" else config.bc)
     if not resume:  # a mistake found above leaves nothing behind
         _clear(folder)
