@@ -18,6 +18,9 @@ for DAgger: the mean of apprentice's rounds), 4 rounds of >= 2000 steps. Wall ti
 only, one torch thread each; nothing else should run meanwhile.
 
     python benchmarks/bc_dagger.py [--envs CartPole-v1] [--seeds 0,1,2] [--no-peer]
+    python benchmarks/bc_dagger.py --envs MountainCar-v0 --algos bc,bc-raw --no-peer
+
+(``bc-raw``: BC without observation standardisation, an ablation.)
 
 Prints a table (normalized score and training seconds per cell, imitation's beside) and writes
 benchmarks/results/bc_dagger.json.
@@ -42,7 +45,7 @@ from rich.table import Table
 from apprentice.data import Dataset, collect, export_npz
 from apprentice.envs import make_vec
 from apprentice.eval import References, evaluate, normalized_score
-from apprentice.il import BC, DAggerConfig, SMILeConfig, dagger, smile
+from apprentice.il import BC, BCConfig, DAggerConfig, SMILeConfig, dagger, smile
 from apprentice.nn import Policy, RandomPolicy, load_policy
 from apprentice.rl.train import train_expert
 
@@ -107,8 +110,9 @@ def run_ours(
     out = []
     for algo in algos:
         start = time.perf_counter()
-        if algo == "bc":
-            bc = BC(meta.observation_space, meta.action_space, seed=seed)
+        if algo in ("bc", "bc-raw"):  # bc-raw: without observation standardisation (ablation)
+            cfg = BCConfig(normalize_obs=algo == "bc")
+            bc = BC(meta.observation_space, meta.action_space, cfg, seed=seed)
             report = bc.fit(demos, progress=False)
             policy: Policy = bc.policy
             extra = {
@@ -206,7 +210,7 @@ def main() -> None:
     parser.add_argument("--envs", default=",".join(EXPERTS))
     parser.add_argument("--trajs", default="1,4,7,10")
     parser.add_argument("--seeds", default="0,1,2")
-    parser.add_argument("--algos", default="bc,dagger,smile")
+    parser.add_argument("--algos", default="bc,dagger,smile", help="of bc, dagger, smile, bc-raw")
     parser.add_argument("--eval-episodes", type=int, default=50)
     parser.add_argument("--experts", type=Path, default=Path("benchmarks/results/experts"))
     parser.add_argument("--peer-python", type=Path, default=DEFAULT_PEER)

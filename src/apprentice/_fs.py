@@ -1,4 +1,4 @@
-"""Replacing a folder without ever losing the old one halfway."""
+"""Replacing folders and files without ever leaving one half written."""
 
 from __future__ import annotations
 
@@ -24,3 +24,14 @@ def replace_folder(new: Path, target: Path) -> None:
         backup.rename(target)
         raise
     shutil.rmtree(backup)
+
+
+def write_atomic(path: Path, text: str) -> None:
+    """Write ``text`` to ``path`` so that a reader sees the old file or the new, never half."""
+    tmp = path.parent / f".{path.name}.partial-{uuid.uuid4().hex[:8]}"
+    try:
+        tmp.write_text(text)
+        tmp.replace(path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()

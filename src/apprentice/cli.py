@@ -440,7 +440,13 @@ def _train_command(algo: str) -> Any:
             bool, typer.Option(help="Continue the interrupted dagger/smile run in --out.")
         ] = False,
         overwrite: Annotated[bool, typer.Option(help="Replace a run already in --out.")] = False,
-        eval_episodes: EvalEpisodes = 20,
+        eval_episodes: Annotated[
+            int | None,
+            typer.Option(
+                min=1,
+                help="Episodes of the final evaluation [default: 20; on --resume, the run's].",
+            ),
+        ] = None,
         json_out: JsonOut = None,
         quiet: Quiet = False,
     ) -> None:

@@ -209,6 +209,29 @@ def test_small_cnn_learns_a_synthetic_image_task_and_reloads(tmp_path) -> None:
     )
 
 
+def test_without_validation_every_epoch_runs_and_the_last_is_kept() -> None:
+    demos = _cartpole_demos(1)
+    space = (demos.metadata.observation_space, demos.metadata.action_space)
+    report = BC(*space, BCConfig(epochs=7, val_fraction=0.0), seed=0).fit(demos, progress=False)
+    assert (report.epochs, report.best_epoch, report.n_val, report.val_loss) == (7, 7, 0, None)
+    assert report.n_train == demos.n_steps and not report.stopped_early
+
+
+def test_an_interrupted_fit_leaves_the_policy_acting_with_running_statistics() -> None:
+    data = _image_data(4, seed=0)
+    bc = BC(
+        data.metadata.observation_space, data.metadata.action_space, BCConfig(network="small-cnn")
+    )
+
+    def interrupt(x: torch.Tensor, generator: torch.Generator) -> torch.Tensor:
+        assert bc.policy.module.training  # batch norm learns while fitting...
+        raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        bc.fit(data, augment=interrupt, progress=False)
+    assert not bc.policy.module.training  # ...and acts with its running statistics after
+
+
 @pytest.mark.parametrize(
     ("kwargs", "words"),
     [
@@ -231,6 +254,9 @@ def test_mismatches_are_user_errors() -> None:
         BC(obs_space, act_space, BCConfig(loss="mse"))
     with pytest.raises(UserError, match="small-cnn"):
         BC(obs_space, act_space, BCConfig(network="small-cnn"))
+    images = _image_data(1, seed=0).metadata
+    with pytest.raises(UserError, match="network 'mlp' reads vectors"):
+        BC(images.observation_space, images.action_space, BCConfig(network="mlp"))
     other = BC(spaces.Box(-1, 1, (3,), np.float32), act_space)
     with pytest.raises(UserError, match="dataset holds"):
         other.fit(demos, progress=False)

@@ -9,7 +9,7 @@ import torch
 from gymnasium.vector import AutoresetMode, SyncVectorEnv
 
 from apprentice.data import Dataset, collect, load_dataset
-from apprentice.errors import UserError
+from apprentice.errors import DataError, UserError
 from apprentice.eval import References, evaluate
 from apprentice.experts import scripted_expert
 from apprentice.il import BC, BCConfig, DAggerConfig, beta_at, dagger
@@ -155,15 +155,29 @@ def test_an_interrupted_run_continues_to_the_same_result(tmp_path) -> None:
     assert a.metadata.extra == {"round": 2, "beta": 0.0}
 
 
+def test_a_torn_round_record_is_a_data_error_naming_it(tmp_path) -> None:
+    expert = scripted_expert("cartpole")
+    demos = _one_trajectory(expert)
+    dagger("CartPole-v1", demos, expert, SMALL, seed=1, folder=tmp_path, progress=False)
+    record = tmp_path / "round-002" / "round.json"
+    record.write_text(record.read_text()[:20])
+    with pytest.raises(DataError, match=r"round-002/round\.json: unreadable"):
+        dagger("CartPole-v1", demos, expert, SMALL, seed=1, folder=tmp_path, progress=False)
+    assert not list(tmp_path.rglob(".*partial*"))  # records are written whole or not at all
+
+
 def test_a_folder_of_another_run_is_refused(tmp_path) -> None:
     expert = scripted_expert("cartpole")
     demos = _one_trajectory(expert)
     dagger("CartPole-v1", demos, expert, SMALL, seed=1, folder=tmp_path, progress=False)
-    with pytest.raises(UserError, match="different seed"):
+    with pytest.raises(UserError, match="seed 1, not 2"):
         dagger("CartPole-v1", demos, expert, SMALL, seed=2, folder=tmp_path, progress=False)
-    other = DAggerConfig(rounds=3, steps_per_round=300, n_envs=4, bc=BCConfig(epochs=5))
-    with pytest.raises(UserError, match="different config"):
+    other = DAggerConfig(rounds=3, steps_per_round=300, n_envs=4, bc=BCConfig(epochs=6))
+    with pytest.raises(UserError, match=r"config\.bc\.epochs 5, not 6; config\.rounds 2, not 3"):
         dagger("CartPole-v1", demos, expert, other, seed=1, folder=tmp_path, progress=False)
+    other_demos = _one_trajectory(expert, seed=5)
+    with pytest.raises(UserError, match=r"demos\.sha256"):
+        dagger("CartPole-v1", other_demos, expert, SMALL, seed=1, folder=tmp_path, progress=False)
 
 
 def test_env_that_does_not_match_the_demonstrations_is_refused() -> None:

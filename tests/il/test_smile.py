@@ -49,3 +49,36 @@ def test_smile_learns_cartpole_and_its_mixture_loads_back_identical(
     loaded.seed(5)
     mix.seed(5)
     assert np.array_equal(loaded.act(obs), mix.act(obs))
+
+
+def test_an_interrupted_smile_run_continues_to_the_same_mixture(tmp_path) -> None:
+    from apprentice.experts import scripted_expert
+
+    expert = scripted_expert("cartpole")
+    env1 = gym.make_vec("CartPole-v1", num_envs=1)
+    demos = Dataset.from_trajectories(collect(expert, env1, n_episodes=1, seed=0), env=env1)
+    cfg = SMILeConfig(rounds=2, steps_per_round=300, n_envs=4, bc=BCConfig(epochs=4))
+    whole = smile("CartPole-v1", demos, expert, cfg, seed=3, folder=tmp_path / "a", progress=False)
+
+    def stop(index: int, policy: Policy, info: dict) -> None:
+        if index == 1:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        smile(
+            "CartPole-v1",
+            demos,
+            expert,
+            cfg,
+            seed=3,
+            folder=tmp_path / "b",
+            callback=stop,
+            progress=False,
+        )
+    resumed = smile(
+        "CartPole-v1", demos, expert, cfg, seed=3, folder=tmp_path / "b", progress=False
+    )
+    assert isinstance(resumed.policy, MixturePolicy) and isinstance(whole.policy, MixturePolicy)
+    assert resumed.policy.weights.tolist() == whole.policy.weights.tolist()
+    obs = np.concatenate([t.obs for t in demos])
+    assert np.array_equal(resumed.policy.action_probs(obs), whole.policy.action_probs(obs))

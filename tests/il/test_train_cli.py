@@ -150,6 +150,11 @@ def test_train_bc_overwrite_replaces_the_run(demos: Path, workdir: Path) -> None
     summary = read_json(out / "train.json")
     assert summary["bc"]["epochs"] == 3 and summary["seed"] == 4
     assert len(list((out / "runs").iterdir())) == 1  # the old run's logs went with it
+    # a mistake found while checking the new run costs nothing of the saved one
+    before = {p.relative_to(out): p.stat().st_mtime_ns for p in out.rglob("*")}
+    for mistake in (("--expert", workdir / "no-such-expert"), ("--set", "loss=mse")):
+        assert_user_error(train("bc", workdir, *args, "--overwrite", *mistake))
+        assert {p.relative_to(out): p.stat().st_mtime_ns for p in out.rglob("*")} == before
 
 
 # --- dagger and smile ------------------------------------------------------------------------

@@ -191,3 +191,14 @@ def test_unseeded_torch_policies_sample_differently():
     a.seed(None)
     b.seed(None)
     assert not np.array_equal(a.act(obs), b.act(obs))
+
+
+def test_copy_is_independent_and_samples_alike() -> None:
+    env = gym.make("CartPole-v1")
+    policy = TorchPolicy(env.observation_space, env.action_space, seed=0)
+    twin = policy.copy()
+    obs = np.random.default_rng(0).normal(size=(200, 4)).astype(np.float32)
+    assert np.array_equal(twin.act(obs), policy.act(obs))  # same weights, same sampling state
+    with torch.no_grad():
+        next(twin.parameters()).add_(1.0)
+    assert not torch.equal(next(twin.parameters()), next(policy.parameters()))

@@ -22,8 +22,9 @@ epochs, training stops and the weights of the best epoch are restored.
 
 from __future__ import annotations
 
+import contextlib
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import asdict, dataclass
 from typing import Any
 
@@ -40,7 +41,7 @@ from apprentice.nn.networks import named_architecture
 from apprentice.nn.torch_policy import TorchPolicy
 from apprentice.progress import Progress
 from apprentice.rl.common import FlatParams, check_fields, check_network_fields
-from apprentice.rl.learner import torch_threads
+from apprentice.rl.learner import auto_threads, torch_threads
 from apprentice.runlog import RunLog
 
 LOSSES = ("auto", "nll", "mse")
@@ -103,8 +104,9 @@ class BCConfig:
     log_std_init: float = 0.0
     """Initial log standard deviation of a Gaussian policy (Box actions)."""
 
-    threads: int = 1
-    """Torch threads while training (1 is fastest for small networks)."""
+    threads: int = 0
+    """Torch threads while training; 0: one for MLPs (faster for small networks), every core
+    for CNNs."""
 
     def __post_init__(self) -> None:
         if self.loss not in LOSSES:
@@ -112,8 +114,8 @@ class BCConfig:
         check_network_fields(self)
         check_fields(
             self,
-            positive=("learning_rate", "batch_size", "epochs", "threads"),
-            nonnegative=("patience", "ent_weight", "l2_weight"),
+            positive=("learning_rate", "batch_size", "epochs"),
+            nonnegative=("patience", "ent_weight", "l2_weight", "threads"),
         )
         if not 0.0 <= self.val_fraction < 1.0:
             raise UserError(f"BCConfig.val_fraction must be in [0, 1), got {self.val_fraction}")
@@ -121,6 +123,14 @@ class BCConfig:
             raise UserError(
                 "BCConfig.ent_weight applies to the likelihood loss; set loss='nll' or ent_weight=0"
             )
+
+
+def fit_threads(config: BCConfig, observation_space: gym.Space[Any]) -> int:
+    """Torch threads BC trains with: ``config.threads``, or by the network when it is 0."""
+    if config.threads > 0:
+        return config.threads
+    name = named_architecture(observation_space, config.network)["network"]
+    return auto_threads(str(name))
 
 
 def resolve_loss(loss: str, action_space: gym.Space[Any]) -> str:
@@ -262,7 +272,7 @@ class BC:
         order = torch.randperm(n, generator=self.generator)
         val_idx, train_idx = order[:n_val], order[n_val:]
         start = time.perf_counter()
-        with torch_threads(cfg.threads):
+        with torch_threads(fit_threads(cfg, policy.observation_space)):
             self._set_obs_stats(obs[train_idx])
             report = self._train(obs, actions, train_idx, val_idx, augment, log, log_step, progress)
         return BCReport(**{**report, "train_s": time.perf_counter() - start})
@@ -297,7 +307,10 @@ class BC:
         best: tuple[float, int, dict[str, torch.Tensor]] | None = None
         steps = 0
         stopped = False
-        with Progress(cfg.epochs, "bc", unit="epochs", disable=not progress) as bar:
+        with (
+            Progress(cfg.epochs, "bc", unit="epochs", disable=not progress) as bar,
+            _acting_mode_after(module),
+        ):
             for epoch in range(cfg.epochs):
                 module.train()
                 perm = train_idx[torch.randperm(n_train, generator=self.generator)]
@@ -375,6 +388,15 @@ class BC:
                 mean = self.policy.head.mode(self.policy.dist_params(obs[chunk]))
                 sq += (mean - actions[chunk].reshape(mean.shape)).pow(2).sum(0)
             log_std.copy_(0.5 * torch.log((sq / len(idx)).clamp_min(1e-8)))
+
+
+@contextlib.contextmanager
+def _acting_mode_after(module: torch.nn.Module) -> Iterator[None]:
+    """Leave the module in eval mode however the block ends (an interrupt mid-epoch too)."""
+    try:
+        yield
+    finally:
+        module.eval()
 
 
 def _snapshot(module: torch.nn.Module) -> dict[str, torch.Tensor]:

@@ -56,7 +56,8 @@ class DAggerConfig:
     or ``exponential`` (``beta * beta_decay ** (i - 1)``, Ross et al.'s ``p^(i-1)``)."""
 
     beta: float = 0.0
-    """The expert's share of the executed actions in round 1 (0: the learner always drives)."""
+    """The expert's share of the executed actions: every round's (``constant``), or the scale
+    of the schedule (see ``beta_schedule``); 0, the default, lets the learner always drive."""
 
     beta_decay: float = 0.5
     """Per-round factor of the ``exponential`` schedule."""

@@ -31,10 +31,11 @@ import gymnasium as gym
 import numpy as np
 from gymnasium.vector import VectorEnv
 
+from apprentice._fs import write_atomic
 from apprentice.data.dataset import Dataset, load_dataset, save_dataset
 from apprentice.data.types import Trajectory
 from apprentice.errors import DataError, UserError
-from apprentice.il.bc import BCReport
+from apprentice.il.bc import BCReport, fit_threads
 from apprentice.nn.policy import Policy, load_policy
 from apprentice.nn.torch_policy import TorchPolicy
 from apprentice.progress import Progress
@@ -131,6 +132,18 @@ def fingerprint(dataset: Dataset) -> dict[str, Any]:
     return {"episodes": len(dataset), "steps": dataset.n_steps, "sha256": digest.hexdigest()}
 
 
+def _differences(saved: Mapping[str, Any], now: Mapping[str, Any], prefix: str = "") -> list[str]:
+    """``key saved, not now`` for each (dotted) key whose values differ."""
+    out = []
+    for key in sorted(set(saved) | set(now)):
+        a, b = saved.get(key), now.get(key)
+        if isinstance(a, Mapping) and isinstance(b, Mapping):
+            out += _differences(a, b, f"{prefix}{key}.")
+        elif a != b:
+            out.append(f"{prefix}{key} {a!r}, not {b!r}")
+    return out
+
+
 class RoundStore:
     """Rounds of an interactive run in ``folder`` (see the module docstring); None keeps nothing."""
 
@@ -144,14 +157,14 @@ class RoundStore:
         demos: Dataset,
     ) -> None:
         self.folder = None if folder is None else Path(folder)
-        self.meta = {
+        if self.folder is None:
+            return
+        meta = {
             "algorithm": algorithm,
             "config": json.loads(json.dumps(asdict(config))),
             "seed": seed,
             "demos": fingerprint(demos),
         }
-        if self.folder is None:
-            return
         run = self.folder / "run.json"
         if run.is_file():
             try:
@@ -160,16 +173,16 @@ class RoundStore:
                 raise DataError(
                     f"{run}: unreadable ({exc}); remove {self.folder} to start over"
                 ) from exc
-            for key in ("algorithm", "config", "seed", "demos"):
-                if saved.get(key) != self.meta[key]:
-                    raise UserError(
-                        f"{self.folder}: holds a {saved.get('algorithm')} run with a different "
-                        f"{key} ({saved.get(key)!r}, not {self.meta[key]!r}); give another "
-                        "folder, or the same settings and demonstrations to continue it"
-                    )
+            differ = _differences(saved, meta)
+            if differ:
+                raise UserError(
+                    f"{self.folder}: holds a {saved.get('algorithm')} run with other settings "
+                    f"({'; '.join(differ)}); give another folder, or the same settings and "
+                    "demonstrations to continue it"
+                )
         else:
             self.folder.mkdir(parents=True, exist_ok=True)
-            run.write_text(json.dumps(self.meta, indent=2) + "\n")
+            write_atomic(run, json.dumps(meta, indent=2) + "\n")
 
     def _round(self, index: int) -> Path:
         assert self.folder is not None
@@ -185,7 +198,13 @@ class RoundStore:
     def load(self, index: int) -> tuple[Policy, Dataset | None, dict[str, Any]]:
         """Round ``index``'s policy, labeled data (None for round 0) and figures."""
         folder = self._round(index)
-        info = json.loads((folder / "round.json").read_text())
+        try:
+            info = json.loads((folder / "round.json").read_text())
+        except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+            raise DataError(
+                f"{folder / 'round.json'}: unreadable ({exc}); remove {folder} and the rounds "
+                "after it, and the run redoes them"
+            ) from exc
         data = load_dataset(folder / "data") if (folder / "data").is_dir() else None
         return load_policy(folder / "policy"), data, info
 
@@ -202,7 +221,7 @@ class RoundStore:
         if data is not None:
             save_dataset(data, folder / "data")
         policy.save(folder / "policy")
-        (folder / "round.json").write_text(json.dumps(dict(info), indent=2, default=str) + "\n")
+        write_atomic(folder / "round.json", json.dumps(dict(info), indent=2, default=str) + "\n")
 
 
 @dataclass(frozen=True)
@@ -253,6 +272,45 @@ def run_rounds(
     """
     start = time.perf_counter()
     vec = as_vector_env(env, config.n_envs)
+    try:
+        return _rounds(
+            algorithm,
+            vec,
+            demos,
+            expert,
+            config,
+            fit=fit,
+            executed=executed,
+            beta=beta,
+            seed=seed,
+            folder=folder,
+            callback=callback,
+            log=log,
+            progress=progress,
+            start=start,
+        )
+    finally:
+        if isinstance(env, str):  # made here from an id: ours to close
+            vec.close()
+
+
+def _rounds(
+    algorithm: str,
+    vec: VectorEnv,
+    demos: Dataset,
+    expert: Policy,
+    config: Any,
+    *,
+    fit: Fit,
+    executed: Callable[[Sequence[TorchPolicy]], Policy],
+    beta: Callable[[int], float],
+    seed: int,
+    folder: str | Path | None,
+    callback: RoundCallback | None,
+    log: RunLog | None,
+    progress: bool,
+    start: float,
+) -> InteractiveResult:
     meta = demos.metadata
     check_spaces(vec, meta.observation_space, meta.action_space)
     store = RoundStore(folder, algorithm=algorithm, config=config, seed=seed, demos=demos)
@@ -269,7 +327,7 @@ def run_rounds(
         rounds.append(saved)
     env_steps = sum(int(r.get("env_steps", 0)) for r in rounds)
     with (
-        torch_threads(config.bc.threads),  # small networks act fastest on one thread
+        torch_threads(fit_threads(config.bc, meta.observation_space)),
         Progress(config.rounds + 1, algorithm, unit="rounds", disable=not progress) as bar,
     ):
         bar.advance(len(rounds))

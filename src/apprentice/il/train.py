@@ -14,12 +14,14 @@ from __future__ import annotations
 import dataclasses
 import json
 import shutil
+import sys
 import time
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from apprentice.errors import UserError
+from apprentice._fs import write_atomic
+from apprentice.errors import DataError, UserError
 
 RUN_ENTRIES = {"policy", "rounds", "runs", "args.json", "train.json"}
 """What ``train_imitation`` writes into a run folder."""
@@ -46,7 +48,7 @@ def train_imitation(
     seed: int | None = None,
     resume: bool = False,
     overwrite: bool = False,
-    eval_episodes: int = 20,
+    eval_episodes: int | None = None,
     progress: bool = True,
 ) -> dict[str, Any]:
     """Train ``algo`` on ``demos`` in ``env_id`` into ``out``; return what ``train.json`` holds.
@@ -54,14 +56,17 @@ def train_imitation(
     ``expert`` labels DAgger's and SMILe's rounds (default: the expert the dataset names) and
     sets the normalized score's reference; BC runs without one. With ``resume``, an interrupted
     dagger or smile run in ``out`` continues after its last finished round, with the arguments
-    saved in ``out/args.json`` (arguments given again must be the same).
+    saved in ``out/args.json`` (arguments given again must be the same). ``eval_episodes``
+    defaults to 20 (on resume, to the run's own). Every check runs before anything in ``out``
+    is written or removed, so a mistake never costs a saved run.
     """
     from apprentice.data import load_dataset
+    from apprentice.experts import resolve_expert
     from apprentice.rl.train import parse_overrides
 
     cls = config_class(algo)
     folder = Path(out)
-    if eval_episodes < 1:
+    if eval_episodes is not None and eval_episodes < 1:
         raise UserError("--eval-episodes must be at least 1")
     if resume and overwrite:
         raise UserError("give --resume (continue the run in --out) or --overwrite (replace it)")
@@ -72,7 +77,7 @@ def train_imitation(
         "expert": expert,
         "set": list(overrides),
         "seed": seed,
-        "eval_episodes": eval_episodes if not resume or eval_episodes != 20 else None,
+        "eval_episodes": eval_episodes,
     }
     args = _arguments(folder, given, resume=resume, overwrite=overwrite)
     if args["demos"] is None:
@@ -97,14 +102,29 @@ def train_imitation(
             config = dataclasses.replace(config, n_envs=1)  # a person labels one game at a time
         progress = False  # a live progress bar would overwrite the questions at the terminal
     _check(args["env"], dataset, config if algo == "bc" else config.bc)
-    if not resume:  # a mistake found above leaves nothing behind
+    meta = dataset.metadata
+    labeler = None
+    if expert_spec is not None:
+        labeler = resolve_expert(
+            expert_spec, meta.observation_space, meta.action_space, seed=int(args["seed"])
+        )
+    if expert_spec == "human" and algo != "bc":
+        sys.stderr.write(
+            f"{algo}: you will be asked for the action in {config.steps_per_round} states in "
+            f"each of {config.rounds} rounds (--set steps_per_round=N to change); q stops, "
+            "and --resume continues after the last finished round\n"
+        )
+    if args["eval_episodes"] is None:
+        args["eval_episodes"] = 20
+    if not resume:  # every mistake above is found before the folder is touched
         _clear(folder)
     folder.mkdir(parents=True, exist_ok=True)
-    (folder / "args.json").write_text(json.dumps(args, indent=2) + "\n")
+    write_atomic(folder / "args.json", json.dumps(args, indent=2) + "\n")
     summary = _run(
-        algo, config, args, dataset, expert_spec, folder, int(args["eval_episodes"]), progress
+        algo, config, args, dataset, labeler, folder, int(args["eval_episodes"]), progress
     )
-    (folder / "train.json").write_text(json.dumps(summary, indent=2, default=str) + "\n")
+    summary["expert"] = expert_spec
+    write_atomic(folder / "train.json", json.dumps(summary, indent=2, default=str) + "\n")
     return summary
 
 
@@ -152,7 +172,12 @@ def _arguments(
                 f"{folder}: the run there is finished, nothing to resume; pass --overwrite to "
                 "train it again"
             )
-        saved: dict[str, Any] = json.loads(file.read_text())
+        try:
+            saved: dict[str, Any] = json.loads(file.read_text())
+        except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+            raise DataError(
+                f"{file}: unreadable ({exc}); start a new run with --overwrite"
+            ) from exc
         for key, value in given.items():
             if value not in (None, []) and value != saved.get(key):
                 raise UserError(
@@ -184,14 +209,14 @@ def _run(
     config: Any,
     args: dict[str, Any],
     dataset: Any,
-    expert_spec: str | None,
+    expert: Any,
     folder: Path,
     eval_episodes: int,
     progress: bool,
 ) -> dict[str, Any]:
     from apprentice.envs import make_vec
     from apprentice.eval import References, evaluate, normalized_score
-    from apprentice.experts import resolve_expert
+    from apprentice.experts.human import KeyboardExpert
     from apprentice.il import BC, dagger, smile
     from apprentice.il.interactive import fingerprint
     from apprentice.nn import RandomPolicy
@@ -200,11 +225,6 @@ def _run(
     env_id, seed = args["env"], int(args["seed"])
     meta = dataset.metadata
     eval_env = make_vec(env_id, min(8, eval_episodes))
-    expert = None
-    if expert_spec is not None:
-        expert = resolve_expert(
-            expert_spec, eval_env.single_observation_space, eval_env.single_action_space, seed=seed
-        )
     record: dict[str, Any] = {}
     log_dir = folder / "runs" / time.strftime(f"{algo}-%Y%m%d-%H%M%S")
     start = time.perf_counter()
@@ -242,7 +262,7 @@ def _run(
             policy, eval_env, eval_episodes, seed=seed + 1, deterministic=True, progress=progress
         )
         refs = None
-        if expert is not None and expert_spec != "human":
+        if expert is not None and not isinstance(expert, KeyboardExpert):
             space = (eval_env.single_observation_space, eval_env.single_action_space)
             rnd = evaluate(RandomPolicy(*space, seed=seed), eval_env, eval_episodes, seed=seed + 1)
             exp = evaluate(expert, eval_env, eval_episodes, seed=seed + 1, deterministic=True)
@@ -254,7 +274,6 @@ def _run(
         "algo": algo,
         "env_id": env_id,
         "demos": {"path": str(args["demos"]), **fingerprint(dataset)},
-        "expert": expert_spec,
         "seed": seed,
         "config": dataclasses.asdict(config),
         "train_s": train_s,

@@ -184,6 +184,11 @@ def named_architecture(
     if network not in ("auto", *NETWORKS):
         raise UserError(f"network: {network!r} is not one of auto, {', '.join(NETWORKS)}")
     if network == "mlp":
+        if image_layout(space) is not None:
+            raise UserError(
+                f"network 'mlp' reads vectors, and {space} holds images; use cnn, small-cnn or "
+                "pilotnet (or auto)"
+            )
         return {"network": "mlp", "hidden_sizes": list(hidden_sizes), "activation": activation}
     if network != "auto" and image_layout(space) is None:
         raise UserError(

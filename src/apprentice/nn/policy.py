@@ -119,7 +119,7 @@ def load_policy(path: str | os.PathLike[str]) -> Policy:
     if not file.is_file():
         raise UserError(
             f"{folder}: not a policy folder (no {CONFIG_FILE}); give a folder written by a "
-            "training command, `random`, or `scripted:NAME`"
+            "training command, `random`, `scripted:NAME` or `human`"
         )
     try:
         config = json.loads(file.read_text())

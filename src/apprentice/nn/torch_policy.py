@@ -243,10 +243,12 @@ class TorchPolicy(Policy):
         return dict(self.module.state_dict())
 
     def copy(self) -> TorchPolicy:
-        """An independent policy with the same architecture and weights."""
-        return TorchPolicy.from_saved(
+        """An independent policy with the same architecture, weights and sampling state."""
+        twin = TorchPolicy.from_saved(
             self.config(), self.tensors(), self.observation_space, self.action_space
         )
+        twin.generator.set_state(self.generator.get_state())
+        return twin
 
     @classmethod
     def from_saved(

@@ -107,8 +107,8 @@ class DQNConfig:
     activation: str = "relu"
     """MLP activation."""
     threads: int = 0
-    """Torch threads while training; 0: one for MLPs (faster for small networks), torch's
-    default for CNNs."""
+    """Torch threads while training; 0: one for MLPs (faster for small networks), every core
+    for CNNs."""
 
     def __post_init__(self) -> None:
         check_fields(

@@ -230,14 +230,13 @@ class Learner(ABC):
     def threads(self) -> int:
         """Torch threads for training: ``config.threads``, or (when 0) an automatic choice.
 
-        Automatic: one thread for MLP policies (small networks run faster on one thread than on
-        several, measured on 2 cores) and torch's default for CNNs.
+        Automatic: see :func:`auto_threads`.
         """
         n = int(getattr(self.config, "threads", 0))
         if n > 0:
             return n
         arch = getattr(self._policy, "architecture", {"network": "mlp"})
-        return 1 if arch.get("network", "mlp") == "mlp" else torch.get_num_threads()
+        return auto_threads(arch.get("network", "mlp"))
 
     # -- checkpoints --------------------------------------------------------------------------
     def save(self, path: str | os.PathLike[str], *, overwrite: bool = False) -> Path:
@@ -315,6 +314,15 @@ def torch_threads(n: int) -> Iterator[None]:
     finally:
         if torch.get_num_threads() != old:
             torch.set_num_threads(old)
+
+
+def auto_threads(network: str) -> int:
+    """Torch threads to train ``network`` with: one for an MLP, every core for a CNN.
+
+    Small networks run faster on one thread than on several (measured on 2 cores); the count
+    does not follow ``torch.get_num_threads()``, which the CLI sets to one for acting.
+    """
+    return 1 if network == "mlp" else max(1, os.cpu_count() or 1)
 
 
 def load_learner(path: str | os.PathLike[str]) -> Learner:

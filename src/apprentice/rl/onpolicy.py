@@ -75,8 +75,8 @@ class OnPolicyConfig:
     normalize_reward: bool = False
     """Divide rewards by the running std of the discounted return."""
     threads: int = 0
-    """Torch threads while training; 0: one for MLPs (faster for small networks), torch's
-    default for CNNs."""
+    """Torch threads while training; 0: one for MLPs (faster for small networks), every core
+    for CNNs."""
 
     def __post_init__(self) -> None:
         check_fields(
