@@ -17,6 +17,7 @@ was never interrupted (every round draws its randomness from ``(seed, round)``):
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import math
@@ -272,114 +273,82 @@ def run_rounds(
     """
     start = time.perf_counter()
     vec = as_vector_env(env, config.n_envs)
-    try:
-        return _rounds(
-            algorithm,
-            vec,
-            demos,
-            expert,
-            config,
-            fit=fit,
-            executed=executed,
-            beta=beta,
-            seed=seed,
-            folder=folder,
-            callback=callback,
-            log=log,
-            progress=progress,
-            start=start,
-        )
-    finally:
-        if isinstance(env, str):  # made here from an id: ours to close
-            vec.close()
-
-
-def _rounds(
-    algorithm: str,
-    vec: VectorEnv,
-    demos: Dataset,
-    expert: Policy,
-    config: Any,
-    *,
-    fit: Fit,
-    executed: Callable[[Sequence[TorchPolicy]], Policy],
-    beta: Callable[[int], float],
-    seed: int,
-    folder: str | Path | None,
-    callback: RoundCallback | None,
-    log: RunLog | None,
-    progress: bool,
-    start: float,
-) -> InteractiveResult:
-    meta = demos.metadata
-    check_spaces(vec, meta.observation_space, meta.action_space)
-    store = RoundStore(folder, algorithm=algorithm, config=config, seed=seed, demos=demos)
-    data: list[Dataset] = [demos]
-    trained: list[TorchPolicy] = []
-    rounds: list[dict[str, Any]] = []
-    for index in range(min(store.finished(), config.rounds + 1)):  # continue an interrupted run
-        policy, round_data, saved = store.load(index)
-        if not isinstance(policy, TorchPolicy):
-            raise DataError(f"{store.folder}: round {index} holds a {policy.kind} policy")
-        trained.append(policy)
-        if round_data is not None:
-            data.append(round_data)
-        rounds.append(saved)
-    env_steps = sum(int(r.get("env_steps", 0)) for r in rounds)
-    with (
-        torch_threads(fit_threads(config.bc, meta.observation_space)),
-        Progress(config.rounds + 1, algorithm, unit="rounds", disable=not progress) as bar,
-    ):
-        bar.advance(len(rounds))
-        for index in range(len(rounds), config.rounds + 1):
-            rseed = round_seed(seed, index)
-            info: dict[str, Any] = {"round": index}
-            new: Dataset | None = None
-            if index > 0:
-                rate = beta(index)
-                trajs, stats = labeled_rollout(
-                    vec, executed(trained), expert, config.steps_per_round, beta=rate, seed=rseed
-                )
-                new = Dataset.from_trajectories(
-                    trajs,
-                    observation_space=meta.observation_space,
-                    action_space=meta.action_space,
-                    env_id=meta.env_id,
-                    algorithm=f"apprentice {algorithm} round {index}",
-                    description="states visited in the round's rollout, labeled by the expert",
-                    extra={"round": index, "beta": rate},
-                )
-                data.append(new)
-                env_steps += int(stats["env_steps"])
-                info.update(
-                    beta=rate,
-                    env_steps=int(stats["env_steps"]),
-                    labeled=new.n_steps,
-                    **_rollout_figures(stats),
-                )
-            policy, report = fit(index, data, trained, rseed)
+    owned = contextlib.closing(vec) if isinstance(env, str) else contextlib.nullcontext()
+    with owned:  # an env made here from an id is closed here
+        meta = demos.metadata
+        check_spaces(vec, meta.observation_space, meta.action_space)
+        store = RoundStore(folder, algorithm=algorithm, config=config, seed=seed, demos=demos)
+        data: list[Dataset] = [demos]
+        trained: list[TorchPolicy] = []
+        rounds: list[dict[str, Any]] = []
+        for index in range(min(store.finished(), config.rounds + 1)):  # continue an interrupted run
+            policy, round_data, saved = store.load(index)
+            if not isinstance(policy, TorchPolicy):
+                raise DataError(f"{store.folder}: round {index} holds a {policy.kind} policy")
             trained.append(policy)
-            bc = report.to_dict()
-            bc.pop("history")  # per-epoch losses go to TensorBoard
-            info.update(pairs=report.n_train + report.n_val, bc=bc)
-            store.save(index, policy, new, info)
-            rounds.append(info)
-            if log is not None:
-                log.scalars(
-                    {k: v for k, v in info.items() if isinstance(v, int | float)},
-                    index,
-                    prefix=f"{algorithm}/",
-                )
-            if callback is not None:
-                callback(index, executed(trained), info)
-            bar.advance()
-    return InteractiveResult(
-        policy=executed(trained),
-        trained=tuple(trained),
-        rounds=tuple(rounds),
-        env_steps=env_steps,
-        train_s=time.perf_counter() - start,
-    )
+            if round_data is not None:
+                data.append(round_data)
+            rounds.append(saved)
+        env_steps = sum(int(r.get("env_steps", 0)) for r in rounds)
+        with (
+            torch_threads(fit_threads(config.bc, meta.observation_space)),
+            Progress(config.rounds + 1, algorithm, unit="rounds", disable=not progress) as bar,
+        ):
+            bar.advance(len(rounds))
+            for index in range(len(rounds), config.rounds + 1):
+                rseed = round_seed(seed, index)
+                info: dict[str, Any] = {"round": index}
+                new: Dataset | None = None
+                if index > 0:
+                    rate = beta(index)
+                    trajs, stats = labeled_rollout(
+                        vec,
+                        executed(trained),
+                        expert,
+                        config.steps_per_round,
+                        beta=rate,
+                        seed=rseed,
+                    )
+                    new = Dataset.from_trajectories(
+                        trajs,
+                        observation_space=meta.observation_space,
+                        action_space=meta.action_space,
+                        env_id=meta.env_id,
+                        algorithm=f"apprentice {algorithm} round {index}",
+                        description="states visited in the round's rollout, labeled by the expert",
+                        extra={"round": index, "beta": rate},
+                    )
+                    data.append(new)
+                    env_steps += int(stats["env_steps"])
+                    info.update(
+                        beta=rate,
+                        env_steps=int(stats["env_steps"]),
+                        labeled=new.n_steps,
+                        **_rollout_figures(stats),
+                    )
+                policy, report = fit(index, data, trained, rseed)
+                trained.append(policy)
+                bc = report.to_dict()
+                bc.pop("history")  # per-epoch losses go to TensorBoard
+                info.update(pairs=report.n_train + report.n_val, bc=bc)
+                store.save(index, policy, new, info)
+                rounds.append(info)
+                if log is not None:
+                    log.scalars(
+                        {k: v for k, v in info.items() if isinstance(v, int | float)},
+                        index,
+                        prefix=f"{algorithm}/",
+                    )
+                if callback is not None:
+                    callback(index, executed(trained), info)
+                bar.advance()
+        return InteractiveResult(
+            policy=executed(trained),
+            trained=tuple(trained),
+            rounds=tuple(rounds),
+            env_steps=env_steps,
+            train_s=time.perf_counter() - start,
+        )
 
 
 def _rollout_figures(stats: Mapping[str, float]) -> dict[str, float]:
