@@ -157,7 +157,7 @@ class Discriminator(nn.Module):
         return out
 
     def _encode_actions(self, actions: np.ndarray | torch.Tensor) -> torch.Tensor:
-        a = actions if isinstance(actions, torch.Tensor) else torch.from_numpy(np.asarray(actions))
+        a = actions if isinstance(actions, torch.Tensor) else torch.from_numpy(np.array(actions))
         space = self.action_space
         if isinstance(space, spaces.Discrete):
             return nn.functional.one_hot(a.long() - int(space.start), int(space.n)).float()

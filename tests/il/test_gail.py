@@ -1,0 +1,110 @@
+"""GAIL: config checks, the discriminator-trained reward, learning CartPole from one trajectory."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+
+from apprentice.data import Dataset, collect
+from apprentice.errors import UserError
+from apprentice.eval import References, evaluate
+from apprentice.experts import scripted_expert
+from apprentice.il import BCConfig
+from apprentice.il.gail import GAIL, GAILConfig, gail
+from apprentice.nn import Policy
+from apprentice.rl import PPO, PPOConfig
+
+
+def _demos(expert: Policy, n: int = 1, seed: int = 0) -> Dataset:
+    env = gym.make_vec("CartPole-v1", num_envs=1)
+    return Dataset.from_trajectories(
+        collect(expert, env, n_episodes=n, seed=seed, deterministic=True), env=env
+    )
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "words"),
+    [
+        ({"reward": "wgan"}, "GAILConfig.reward"),
+        ({"generator": "dqn"}, "GAILConfig.generator"),
+        ({"disc_updates": 0}, "disc_updates"),
+        ({"entropy_weight": -0.1}, "entropy_weight"),
+    ],
+)
+def test_bad_config_is_a_user_error_naming_the_field(kwargs: dict, words: str) -> None:
+    with pytest.raises(UserError, match=words):
+        GAILConfig(**kwargs)
+
+
+def test_reward_trains_the_discriminator_then_rewards_in_the_chosen_form() -> None:
+    expert = scripted_expert("cartpole")
+    demos = _demos(expert)
+    run = GAIL(demos, GAILConfig(reward="positive", disc_updates=50), seed=0)
+    rng = np.random.default_rng(0)
+    obs = rng.normal(0, 0.5, (300, 4)).astype(np.float32)
+    actions = rng.integers(0, 2, 300)
+    before = {k: v.clone() for k, v in run.discriminator.state_dict().items()}
+    rewards = run.reward(obs, actions, obs, np.zeros(300, bool))
+    assert rewards.shape == (300,) and (rewards >= 0).all()
+    changed = [
+        k for k, v in run.discriminator.state_dict().items() if not torch.equal(v, before[k])
+    ]
+    assert any("head" in k for k in changed)
+    assert run.metrics["disc_expert_accuracy"] > 0.5 and run.metrics["disc_learner_accuracy"] > 0.5
+    flat = demos.transitions()
+    expert_reward = run.reward(flat.obs, flat.actions, flat.next_obs, flat.terminated)
+    assert expert_reward.mean() > rewards.mean()  # the expert's own pairs look like the expert
+
+
+def test_entropy_weight_sets_the_generators_ent_coef() -> None:
+    demos = _demos(scripted_expert("cartpole"))
+    assert GAIL(demos, GAILConfig(entropy_weight=0.05)).learner.config.ent_coef == 0.05
+    mine = PPO(PPOConfig(ent_coef=0.0), seed=0)
+    assert (
+        GAIL(demos, GAILConfig(entropy_weight=0.02), learner=mine).learner.config.ent_coef == 0.02
+    )
+
+
+def test_gail_learns_cartpole_from_one_trajectory(ppo_cartpole: Policy) -> None:
+    demos = _demos(ppo_cartpole, seed=1)  # one from which BC alone falls short (test_dagger)
+    result = gail("CartPole-v1", demos, 150_000, seed=0, progress=False)
+    env = gym.make_vec("CartPole-v1", num_envs=8)
+    score = evaluate(
+        result.policy, env, 20, seed=1, deterministic=True, references=References(22.0, 500.0)
+    ).normalized
+    assert score is not None and score >= 0.95
+    assert result.env_steps >= 150_000
+
+
+def test_same_seed_same_run() -> None:
+    demos = _demos(scripted_expert("cartpole"))
+    cfg = GAILConfig(replay_size=2000, gradient_penalty=1.0)
+    a = gail("CartPole-v1", demos, 4000, cfg, seed=5, progress=False)
+    b = gail("CartPole-v1", demos, 4000, cfg, seed=5, progress=False)
+    for name, t in a.discriminator.state_dict().items():
+        assert torch.equal(t, b.discriminator.state_dict()[name]), name
+    for name, t in a.policy.tensors().items():
+        assert torch.equal(t, b.policy.tensors()[name]), name
+
+
+def test_bc_warm_start_clones_the_expert_before_adversarial_training() -> None:
+    expert = scripted_expert("cartpole")
+    demos = _demos(expert, n=2)
+    run = GAIL(demos, GAILConfig(bc=BCConfig()), seed=0)
+    run.learner.setup("CartPole-v1")
+    run._warm_start(BCConfig())
+    flat = demos.transitions()
+    agree = (run.learner.policy.act(flat.obs, deterministic=True) == flat.actions).mean()
+    assert agree > 0.95
+    run.learn("CartPole-v1", 2048, progress=False)  # the learner still trains its own parameters
+    assert run.learner.env_steps >= 2048
+
+
+def test_state_only_discriminates_transitions() -> None:
+    demos = _demos(scripted_expert("cartpole"))
+    run = GAIL(demos, GAILConfig(state_only=True, replay_size=500), seed=0)
+    assert run._expert.shape == (demos.n_steps, 8)  # (s, s'): two observations
+    run.learn("CartPole-v1", 2048, progress=False)
+    assert run._replay is not None and len(run._replay) == 500
