@@ -694,14 +694,17 @@ def _check_quickstart(proc: subprocess.CompletedProcess[str], out: Path) -> None
 
     results = read_json(out / "results.json")
     rows = {row["policy"].split()[0]: row for row in results["rows"]}
-    assert set(rows) == {"random", "expert", "bc", "dagger"}
+    assert set(rows) == {"random", "expert", "bc", "dagger", "gail", "airl"}
     assert rows["random"]["normalized"] == 0.0
     assert rows["expert"]["normalized"] == 1.0
     assert rows["expert"]["return"] >= 475.0  # PPO trained by the quickstart
-    for name in ("bc", "dagger"):  # imitators of the 10 demonstrations, saved beside the expert
+    # imitators of the 10 demonstrations (gail and airl: of the first), saved beside the expert
+    for name in ("bc", "dagger", "gail", "airl"):
         assert rows[name]["normalized"] >= 0.9, rows[name]
         assert rows[name]["train_s"] > 0
         assert (out / name / "config.json").is_file()
+    for name in ("gail", "airl"):
+        assert read_json(out / f"{name}-reward" / "config.json")["source"] == name
     assert rows["random"]["return"] < rows["expert"]["return"]
     assert results["demos"]["episodes"] == 10
 

@@ -351,10 +351,17 @@ def expert_train(
         int, typer.Option(min=1, help="Save a resumable checkpoint every this many steps.")
     ] = 50_000,
     eval_episodes: EvalEpisodes = 20,
+    reward: Annotated[
+        Path | None,
+        typer.Option(
+            help="A learned reward folder (a gail/airl run's reward/) to train on instead of "
+            "the env's reward; the evaluation still reports the env's return."
+        ),
+    ] = None,
     json_out: JsonOut = None,
     quiet: Quiet = False,
 ) -> None:
-    """Train an RL expert on the environment's reward; the policy lands in OUT/policy."""
+    """Train an RL expert on the environment's reward (or a learned one); policy in OUT/policy."""
     _check_json(json_out)
     from apprentice.rl.train import train_expert
 
@@ -370,6 +377,7 @@ def expert_train(
             overwrite=overwrite,
             checkpoint_every=checkpoint_every,
             eval_episodes=eval_episodes,
+            reward=reward,
             progress=not quiet,
         )
     except KeyboardInterrupt:
@@ -403,7 +411,8 @@ app.add_typer(expert_app, name="expert")
 
 train_app = typer.Typer(
     help="Learn a policy from demonstrations: bc, dagger (data aggregation), smile (policy "
-    "aggregation). `apprentice train config ALGO` lists an algorithm's settings.",
+    "aggregation), gail and airl (adversarial, with a learned reward). `apprentice train config "
+    "ALGO` lists an algorithm's settings.",
     no_args_is_help=True,
 )
 
@@ -413,6 +422,10 @@ _TRAIN_HELP = {
     "aggregated and the policy retrained each round.",
     "smile": "Policy aggregation (SMILe): each round's policy is trained on that round's labels "
     "and blended into a mixture with the previous ones.",
+    "gail": "GAIL: an RL learner (PPO by default) trained on a discriminator's judgement of its "
+    "transitions against the demonstrations; the reward lands in OUT/reward.",
+    "airl": "AIRL: adversarial inverse RL; its reward g(s) lands in OUT/reward, ready for "
+    "`apprentice expert train ENV --reward OUT/reward`.",
 }
 
 
@@ -447,6 +460,14 @@ def _train_command(algo: str) -> Any:
                 help="Episodes of the final evaluation [default: 20; on --resume, the run's].",
             ),
         ] = None,
+        steps: Annotated[
+            int | None,
+            typer.Option(
+                min=1,
+                help="gail/airl: generator env steps [default: 300000]; set its learner "
+                "with --set learner.FIELD=V.",
+            ),
+        ] = None,
         json_out: JsonOut = None,
         quiet: Quiet = False,
     ) -> None:
@@ -464,16 +485,18 @@ def _train_command(algo: str) -> Any:
             resume=resume,
             overwrite=overwrite,
             eval_episodes=eval_episodes,
+            steps=steps,
             progress=not quiet,
         )
         ev = summary["eval"]
         norm = "" if ev["normalized"] is None else f", normalized {ev['normalized']:.3f}"
         rounds = summary.get("rounds")
-        what = (
-            f"{len(rounds) - 1} rounds, {summary['env_steps']} env steps"
-            if rounds
-            else f"{summary['bc']['epochs']} epochs"
-        )
+        if rounds:
+            what = f"{len(rounds) - 1} rounds, {summary['env_steps']} env steps"
+        elif "bc" in summary:
+            what = f"{summary['bc']['epochs']} epochs"
+        else:
+            what = f"{summary['env_steps']} env steps, reward in {summary['reward']}"
         console.print(
             f"{algo} on {summary['env_id']}: {summary['demos']['steps']} demonstrated steps, "
             f"{what}, {summary['train_s']:.1f} s; mean return {ev['mean_return']:.2f} "
@@ -486,13 +509,13 @@ def _train_command(algo: str) -> Any:
     return command
 
 
-for _algo in ("bc", "dagger", "smile"):
+for _algo in ("bc", "dagger", "smile", "gail", "airl"):
     train_app.command(_algo)(_train_command(_algo))
 
 
 @train_app.command("config")
 def train_config(
-    algo: Annotated[str, typer.Argument(help="bc, dagger or smile.")],
+    algo: Annotated[str, typer.Argument(help="bc, dagger, smile, gail or airl.")],
 ) -> None:
     """List an algorithm's config fields with their defaults (set them with --set)."""
     from apprentice.il.train import config_class

@@ -43,6 +43,9 @@ class QuickstartConfig:
     dagger_rounds: int = 2
     """DAgger rounds after its initial behaviour cloning."""
 
+    adversarial_steps: int = 200_000
+    """Generator env steps of GAIL and AIRL, which learn from the first demonstration only."""
+
     eval_episodes: int = 50
     """Episodes per policy evaluation."""
 
@@ -61,9 +64,11 @@ def run_quickstart(config: QuickstartConfig, *, progress: bool = True) -> dict[s
 
     The same is written to ``out/results.json``; TensorBoard events go to ``out/runs``.
     """
-    if min(config.n_demos, config.eval_episodes, config.expert_steps, config.dagger_rounds) < 1:
+    sizes = (config.n_demos, config.eval_episodes, config.expert_steps, config.dagger_rounds)
+    if min(*sizes, config.adversarial_steps) < 1:
         raise UserError(
-            "quickstart: n_demos, eval_episodes, expert_steps and dagger_rounds must be at least 1"
+            "quickstart: n_demos, eval_episodes, expert_steps, dagger_rounds and "
+            "adversarial_steps must be at least 1"
         )
     out = Path(config.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -163,8 +168,11 @@ def _imitators(
     log: RunLog,
     progress: bool,
 ) -> list[tuple[str, Policy, float]]:
-    """BC and DAgger trained on the demonstrations; each saved to out/NAME."""
-    from apprentice.il import BC, DAggerConfig, dagger
+    """BC and DAgger on the demonstrations, GAIL and AIRL on the first; saved to out/NAME.
+
+    GAIL's and AIRL's learned rewards are saved to out/NAME-reward.
+    """
+    from apprentice.il import BC, DAggerConfig, airl, dagger, gail
 
     out = Path(config.out)
     start = time.perf_counter()
@@ -174,6 +182,11 @@ def _imitators(
     rounds = DAggerConfig(rounds=config.dagger_rounds, n_envs=env.num_envs)
     result = dagger(env, dataset, expert, rounds, seed=config.seed, progress=progress)
     trained = [("bc", bc.policy, bc_s), ("dagger", result.policy, result.train_s)]
+    one = dataset.take(1)
+    for name, run in (("gail", gail), ("airl", airl)):
+        adv = run(env, one, config.adversarial_steps, seed=config.seed, progress=progress)
+        adv.reward.save(out / f"{name}-reward", overwrite=(out / f"{name}-reward").is_dir())
+        trained.append((name, adv.policy, adv.train_s))
     for name, policy, _ in trained:
         policy.save(out / name, overwrite=(out / name / "config.json").is_file())
     return trained

@@ -1,4 +1,4 @@
-"""``apprentice train bc|dagger|smile`` and ``apprentice train config``, run as subprocesses.
+"""``apprentice train bc|dagger|smile|gail|airl`` and ``apprentice train config``, as subprocesses.
 
 Budgets are tiny (a few BC epochs, one or two rounds of 200 steps): these tests check what the
 commands write and refuse, not how well the learners learn.
@@ -59,7 +59,7 @@ def test_train_help_lists_commands(tmp_path: Path) -> None:
     proc = ok(run_cli("train", "--help", cwd=tmp_path))
     commands = proc.stdout.split("Commands", 1)[1]
     verbs = re.findall(r"^│ (\w+)\s", commands, re.MULTILINE)
-    assert verbs == ["bc", "dagger", "smile", "config"]
+    assert verbs == ["bc", "dagger", "smile", "gail", "airl", "config"]
 
 
 def test_top_level_help_lists_train(tmp_path: Path) -> None:
@@ -355,7 +355,21 @@ USER_ERRORS = {
         ["bc", "CartPole-v1", "--demos", "DEMOS", "--set", "loss=mse"],
         ["loss", "mse", "Discrete"],
     ),
-    "unknown algorithm for config": (["config", "gail"], ["gail", "bc, dagger, smile"]),
+    "unknown algorithm for config": (["config", "sqil"], ["sqil", "bc, dagger, smile"]),
+    "resume on gail": (["gail", "CartPole-v1", "--demos", "DEMOS", "--resume"], ["gail run"]),
+    "steps on bc": (["bc", "CartPole-v1", "--demos", "DEMOS", "--steps", "5"], ["--steps"]),
+    "learner field on bc": (
+        ["bc", "CartPole-v1", "--demos", "DEMOS", "--set", "learner.n_envs=2"],
+        ["learner", "gail and airl"],
+    ),
+    "unknown learner field": (
+        ["gail", "CartPole-v1", "--demos", "DEMOS", "--set", "learner.nosuch=2"],
+        ["learner.nosuch", "PPOConfig"],
+    ),
+    "bad reward form": (
+        ["airl", "CartPole-v1", "--demos", "DEMOS", "--set", "reward=wgan"],
+        ["AIRLConfig.reward", "wgan"],
+    ),
     "missing dataset": (["bc", "CartPole-v1", "--demos", "nothere"], ["nothere"]),
 }
 
@@ -371,3 +385,95 @@ def test_user_mistake_is_one_line_exit_2(
     assert proc.stdout.strip() == ""
     for word in words:
         assert word in line, line
+
+
+# --- gail and airl ---------------------------------------------------------------------------
+
+ADVERSARIAL_BUDGET = (
+    *("--steps", "1024", "--set", "learner.n_envs=4", "--set", "learner.n_steps=128"),
+    *("--eval-episodes", "2", "-q"),
+)
+
+
+@pytest.mark.parametrize("algo", ["gail", "airl"])
+def test_train_adversarial_saves_policy_and_reward(algo: str, demos: Path, workdir: Path) -> None:
+    from apprentice import load_policy
+    from apprentice.rewards import load_reward
+
+    out = workdir / algo
+    proc = ok(
+        train(algo, workdir, "CartPole-v1", "--demos", demos, "--out", out, *ADVERSARIAL_BUDGET)
+    )
+    assert proc.stdout.startswith(f"{algo} on CartPole-v1: 1500 demonstrated steps, 1024 env steps")
+    assert f"reward in {out / 'reward'}" in proc.stdout
+    summary = read_json(out / "train.json")
+    assert summary["env_steps"] == 1024 and summary["learner"]["n_envs"] == 4
+    assert summary["learner"]["normalize_obs"] is True  # the built generator's default
+    assert summary["eval"]["normalized"] is not None  # the dataset names its expert
+    assert {p.name for p in out.iterdir()} == {
+        "policy",
+        "reward",
+        "runs",
+        "args.json",
+        "train.json",
+    }
+    reward = load_reward(out / "reward")
+    assert reward.source == algo
+    obs = cartpole_obs()
+    values = reward(obs, np.zeros(len(obs), np.int64), obs, np.zeros(len(obs), bool))
+    assert values.shape == (len(obs),) and np.isfinite(values).all()
+    assert load_policy(out / "policy").act(obs).shape == (len(obs),)
+
+
+def test_expert_train_on_a_learned_reward(demos: Path, workdir: Path) -> None:
+    out = workdir / "gail-reward"
+    ok(train("gail", workdir, "CartPole-v1", "--demos", demos, "--out", out, *ADVERSARIAL_BUDGET))
+    expert = workdir / "ppo-on-reward"
+    ok(
+        run_cli(
+            "expert",
+            "train",
+            "CartPole-v1",
+            "--out",
+            expert,
+            "--reward",
+            out / "reward",
+            "--steps",
+            "512",
+            "--set",
+            "n_envs=2",
+            "--eval-episodes",
+            "2",
+            "-q",
+            cwd=workdir,
+        )
+    )
+    summary = read_json(expert / "train.json")
+    assert summary["reward"] == str((out / "reward").resolve())
+    assert read_json(expert / "reward.json") == {"reward": summary["reward"]}
+    line = assert_user_error(
+        run_cli(
+            "expert",
+            "train",
+            "Acrobot-v1",
+            "--out",
+            workdir / "x",
+            "--reward",
+            out / "reward",
+            cwd=workdir,
+        )
+    )
+    assert "--reward" in line and "Acrobot-v1" in line
+    line = assert_user_error(
+        run_cli(
+            "expert",
+            "train",
+            "CartPole-v1",
+            "--out",
+            workdir / "y",
+            "--reward",
+            out / "policy",
+            cwd=workdir,
+        )
+    )
+    assert "not a learned reward" in line

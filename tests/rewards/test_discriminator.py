@@ -81,12 +81,16 @@ def test_inputs_encode_each_action_space(action_space, actions, width) -> None:
     assert disc(np.zeros((2, 4), np.float32), actions).shape == (2,)
 
 
-def test_state_only_and_image_discriminators() -> None:
+def test_transition_state_and_image_discriminators() -> None:
     obs = spaces.Box(-1, 1, (4,))
-    state_only = Discriminator(obs, spaces.Discrete(2), state_only=True)
-    assert state_only.inputs(np.zeros((5, 4)), next_obs=np.ones((5, 4))).shape == (5, 8)
+    transition = Discriminator(obs, spaces.Discrete(2), reads="transition")
+    assert transition.inputs(np.zeros((5, 4)), next_obs=np.ones((5, 4))).shape == (5, 8)
     with pytest.raises(UserError, match="next_obs"):
-        state_only(np.zeros((5, 4)))
+        transition(np.zeros((5, 4)))
+    state = Discriminator(obs, spaces.Discrete(2), reads="state")
+    assert state.inputs(np.zeros((5, 4))).shape == (5, 4) and state(np.zeros((5, 4))).shape == (5,)
+    with pytest.raises(UserError, match="reads 'action'"):
+        Discriminator(obs, spaces.Discrete(2), reads="action")
     image = Discriminator(spaces.Box(0, 255, (40, 80, 3), np.uint8), spaces.Discrete(2), seed=0)
     frames = np.random.default_rng(0).integers(0, 255, (3, 40, 80, 3), dtype=np.uint8)
     assert image(frames, np.array([0, 1, 1])).shape == (3,)

@@ -1,8 +1,9 @@
-"""Training an imitation learner into a folder: what ``apprentice train bc|dagger|smile`` calls.
+"""Training an imitation learner into a folder: what ``apprentice train ALGO`` calls.
 
 The folder ``out`` holds::
 
     out/policy/      the learned policy (load_policy; a mixture for smile)
+    out/reward/      gail and airl: the learned reward (load_reward; expert train --reward)
     out/rounds/      dagger and smile: every round's labeled data and policy (for --resume)
     out/runs/        TensorBoard events (BC losses per epoch, figures per round)
     out/args.json    the command's arguments, so that --resume needs only --out
@@ -23,15 +24,26 @@ from typing import Any
 from apprentice._fs import write_atomic
 from apprentice.errors import DataError, UserError
 
-RUN_ENTRIES = {"policy", "rounds", "runs", "args.json", "train.json"}
+RUN_ENTRIES = {"policy", "reward", "rounds", "runs", "args.json", "train.json"}
 """What ``train_imitation`` writes into a run folder."""
+
+
+ADVERSARIAL = ("gail", "airl")
+ADVERSARIAL_STEPS = 300_000
+"""Generator env steps of a gail or airl run when ``--steps`` is not given."""
 
 
 def config_class(algo: str) -> type[Any]:
     """The config class of an imitation algorithm."""
-    from apprentice.il import BCConfig, DAggerConfig, SMILeConfig
+    from apprentice.il import AIRLConfig, BCConfig, DAggerConfig, GAILConfig, SMILeConfig
 
-    classes: dict[str, type[Any]] = {"bc": BCConfig, "dagger": DAggerConfig, "smile": SMILeConfig}
+    classes: dict[str, type[Any]] = {
+        "bc": BCConfig,
+        "dagger": DAggerConfig,
+        "smile": SMILeConfig,
+        "gail": GAILConfig,
+        "airl": AIRLConfig,
+    }
     if algo not in classes:
         raise UserError(f"unknown imitation algorithm {algo!r}; choose one of {', '.join(classes)}")
     return classes[algo]
@@ -49,12 +61,15 @@ def train_imitation(
     resume: bool = False,
     overwrite: bool = False,
     eval_episodes: int | None = None,
+    steps: int | None = None,
     progress: bool = True,
 ) -> dict[str, Any]:
     """Train ``algo`` on ``demos`` in ``env_id`` into ``out``; return what ``train.json`` holds.
 
     ``expert`` labels DAgger's and SMILe's rounds (default: the expert the dataset names) and
-    sets the normalized score's reference; BC runs without one. With ``resume``, an interrupted
+    sets the normalized score's reference; BC runs without one, and GAIL and AIRL use it only
+    for that reference. ``steps`` is GAIL's and AIRL's generator env steps (default
+    :data:`ADVERSARIAL_STEPS`); ``overrides`` ``learner.FIELD=V`` set their generator's config. With ``resume``, an interrupted
     dagger or smile run in ``out`` continues after its last finished round, with the arguments
     saved in ``out/args.json`` (arguments given again must be the same). ``eval_episodes``
     defaults to 20 (on resume, to the run's own). Every check runs before anything in ``out``
@@ -68,6 +83,9 @@ def train_imitation(
     folder = Path(out)
     if eval_episodes is not None and eval_episodes < 1:
         raise UserError("--eval-episodes must be at least 1")
+    adversarial = algo in ADVERSARIAL
+    if steps is not None and (not adversarial or steps < 1):
+        raise UserError("--steps is the env steps of gail and airl runs, at least 1")
     if resume and overwrite:
         raise UserError("give --resume (continue the run in --out) or --overwrite (replace it)")
     given = {
@@ -78,6 +96,7 @@ def train_imitation(
         "set": list(overrides),
         "seed": seed,
         "eval_episodes": eval_episodes,
+        "steps": steps,
     }
     args = _arguments(folder, given, resume=resume, overwrite=overwrite)
     if args["demos"] is None:
@@ -86,13 +105,20 @@ def train_imitation(
         raise UserError(
             "give the environment id, e.g. `apprentice train bc CartPole-v1 --demos ...`"
         )
+    own = [i for i in args["set"] if not i.strip().startswith("learner.")]
     try:
-        config = cls(**parse_overrides(cls, args["set"]))
+        config = cls(**parse_overrides(cls, own))
     except TypeError as exc:
         raise UserError(f"--set: {exc}") from exc
+    if not adversarial and len(own) < len(args["set"]):
+        raise UserError(f"--set learner.*: {algo} has no RL learner; it is for gail and airl")
     dataset = load_dataset(args["demos"])
+    learner = None
+    if adversarial:
+        obs_space = dataset.metadata.observation_space
+        learner = _generator(config, args["set"], int(args["seed"]), obs_space)
     expert_spec = args["expert"] or (dataset.metadata.expert if algo != "bc" else None)
-    if algo != "bc" and not expert_spec:
+    if algo in ("dagger", "smile") and not expert_spec:
         raise UserError(
             f"{algo} asks an expert to label the states the learner visits: give --expert "
             "(a policy folder, scripted:NAME or human); the dataset names none"
@@ -102,6 +128,8 @@ def train_imitation(
             config = dataclasses.replace(config, n_envs=1)  # a person labels one game at a time
         progress = False  # a live progress bar would overwrite the questions at the terminal
     _check(args["env"], dataset, config if algo == "bc" else config.bc)
+    if expert_spec == "human" and adversarial:
+        expert_spec = None  # a person's demonstrations; no expert to score against
     meta = dataset.metadata
     labeler = None
     if expert_spec is not None:
@@ -121,7 +149,7 @@ def train_imitation(
     folder.mkdir(parents=True, exist_ok=True)
     write_atomic(folder / "args.json", json.dumps(args, indent=2) + "\n")
     summary = _run(
-        algo, config, args, dataset, labeler, folder, int(args["eval_episodes"]), progress
+        algo, config, args, dataset, labeler, learner, folder, int(args["eval_episodes"]), progress
     )
     summary["expert"] = expert_spec
     write_atomic(folder / "train.json", json.dumps(summary, indent=2, default=str) + "\n")
@@ -133,6 +161,23 @@ def _absolute(demos: str | None) -> str | None:
     if demos is not None and Path(demos).exists():
         return str(Path(demos).resolve())
     return demos
+
+
+def _generator(config: Any, overrides: Sequence[str], seed: int, obs_space: Any) -> Any:
+    """GAIL's or AIRL's generator, its config changed by the ``learner.FIELD=V`` overrides."""
+    from apprentice.il.adversarial import build_generator
+    from apprentice.rl.train import parse_overrides
+
+    learner = build_generator(config, seed, obs_space)
+    items = [i.strip()[len("learner.") :] for i in overrides if i.strip().startswith("learner.")]
+    if items:
+        cls = type(learner.config)
+        try:
+            fields = parse_overrides(cls, items, "learner.")
+            learner.config = dataclasses.replace(learner.config, **fields)
+        except TypeError as exc:
+            raise UserError(f"--set learner.*: {exc}") from exc
+    return learner
 
 
 def _check(env_id: str, dataset: Any, bc_config: Any) -> None:
@@ -150,8 +195,9 @@ def _check(env_id: str, dataset: Any, bc_config: Any) -> None:
         raise UserError(f"{env_id} does not match the demonstrations: {exc}") from exc
     finally:
         env.close()
-    resolve_loss(bc_config.loss, meta.action_space)
-    named_architecture(meta.observation_space, bc_config.network)
+    if bc_config is not None:
+        resolve_loss(bc_config.loss, meta.action_space)
+        named_architecture(meta.observation_space, bc_config.network)
 
 
 def _arguments(
@@ -162,8 +208,10 @@ def _arguments(
     if folder.exists() and not folder.is_dir():
         raise UserError(f"{folder}: is a file; give --out a folder")
     if resume:
-        if given["algo"] == "bc":
-            raise UserError("--resume continues dagger and smile runs; a bc run has no rounds")
+        if given["algo"] not in ("dagger", "smile"):
+            raise UserError(
+                f"--resume continues dagger and smile runs; a {given['algo']} run has no rounds"
+            )
         file = folder / "args.json"
         if not file.is_file():
             raise UserError(f"{folder}: no interrupted run to resume (no args.json)")
@@ -210,6 +258,7 @@ def _run(
     args: dict[str, Any],
     dataset: Any,
     expert: Any,
+    learner: Any,
     folder: Path,
     eval_episodes: int,
     progress: bool,
@@ -217,7 +266,7 @@ def _run(
     from apprentice.envs import make_vec
     from apprentice.eval import References, evaluate, normalized_score
     from apprentice.experts.human import KeyboardExpert
-    from apprentice.il import BC, dagger, smile
+    from apprentice.il import BC, airl, dagger, gail, smile
     from apprentice.il.interactive import fingerprint
     from apprentice.nn import RandomPolicy
     from apprentice.runlog import RunLog
@@ -236,6 +285,26 @@ def _run(
                 policy: Any = bc.policy
                 record["bc"] = report.to_dict()
                 env_steps = 0
+            elif algo in ADVERSARIAL:
+                env = make_vec(env_id, int(getattr(learner.config, "n_envs", 1)))
+                try:
+                    adv = (gail if algo == "gail" else airl)(
+                        env,
+                        dataset,
+                        int(args.get("steps") or ADVERSARIAL_STEPS),
+                        config,
+                        learner=learner,
+                        seed=seed,
+                        log_dir=str(log_dir),
+                        progress=progress,
+                    )
+                finally:
+                    env.close()
+                policy = adv.policy
+                adv.reward.save(folder / "reward", overwrite=(folder / "reward").exists())
+                record["learner"] = {"algo": learner.algo, **dataclasses.asdict(learner.config)}
+                record["reward"] = str(folder / "reward")
+                env_steps = adv.env_steps
             else:
                 assert expert is not None
                 env = make_vec(env_id, config.n_envs)

@@ -8,10 +8,7 @@ recorded in the config to a loader registered with :func:`register_kind`.
 from __future__ import annotations
 
 import importlib
-import json
 import os
-import shutil
-import uuid
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Mapping
 from pathlib import Path
@@ -21,13 +18,9 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from apprentice._fs import replace_folder
 from apprentice.errors import DataError, UserError
+from apprentice.saved import CONFIG_FILE, read_model, write_model
 from apprentice.spaces import space_from_json, space_to_json
-
-FORMAT_VERSION = 1
-CONFIG_FILE = "config.json"
-WEIGHTS_FILE = "model.safetensors"
 
 Loader = Callable[
     [Mapping[str, Any], Mapping[str, Any], "gym.Space[Any]", "gym.Space[Any]"], "Policy"
@@ -79,72 +72,24 @@ class Policy(ABC):
         """Write the policy to folder ``path``; refuses to replace one unless ``overwrite``."""
         if not self.kind:
             raise UserError(f"{type(self).__name__} cannot be saved: it has no registered kind")
-        folder = Path(path)
-        if folder.exists() and not overwrite:
-            raise UserError(
-                f"{folder}: already exists; choose another --out, or pass overwrite=True (--overwrite)"
-            )
-        if folder.exists() and not (folder / CONFIG_FILE).is_file():
-            raise UserError(
-                f"{folder}: exists and is not a policy folder, so it is not replaced; choose another --out"
-            )
         config = {
             "kind": self.kind,
-            "format_version": FORMAT_VERSION,
             "observation_space": space_to_json(self.observation_space),
             "action_space": space_to_json(self.action_space),
             **self.config(),
         }
-        folder.parent.mkdir(parents=True, exist_ok=True)
-        tmp = folder.parent / f".{folder.name}.partial-{uuid.uuid4().hex[:8]}"
-        tmp.mkdir()
-        try:
-            (tmp / CONFIG_FILE).write_text(json.dumps(config, indent=2) + "\n")
-            tensors = self.tensors()
-            if tensors:
-                from safetensors.torch import save_file
-
-                save_file({k: v.detach().clone() for k, v in tensors.items()}, tmp / WEIGHTS_FILE)
-            replace_folder(tmp, folder)
-        finally:
-            if tmp.exists():
-                shutil.rmtree(tmp)
-        return folder
+        return write_model(Path(path), config, self.tensors(), overwrite=overwrite, noun="policy")
 
 
 def load_policy(path: str | os.PathLike[str]) -> Policy:
     """Load a policy folder written by :meth:`Policy.save`."""
     folder = Path(path)
+    config, tensors = read_model(
+        folder,
+        noun="policy",
+        hint="give a folder written by a training command, `random`, `scripted:NAME` or `human`",
+    )
     file = folder / CONFIG_FILE
-    if not file.is_file():
-        raise UserError(
-            f"{folder}: not a policy folder (no {CONFIG_FILE}); give a folder written by a "
-            "training command, `random`, `scripted:NAME` or `human`"
-        )
-    try:
-        config = json.loads(file.read_text())
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise DataError(f"{file}: unreadable policy config ({exc})") from exc
-    problems = [
-        f"{key!r} missing or not {kind_name}"
-        for key, kind_name, ok in (
-            ("kind", "a string", isinstance(config, dict) and isinstance(config.get("kind"), str)),
-            (
-                "format_version",
-                "an integer",
-                isinstance(config, dict) and isinstance(config.get("format_version", 1), int),
-            ),
-            (
-                "observation_space",
-                "a space",
-                isinstance(config, dict) and "observation_space" in config,
-            ),
-            ("action_space", "a space", isinstance(config, dict) and "action_space" in config),
-        )
-        if not ok
-    ]
-    if problems:
-        raise DataError(f"{file}: unreadable policy config ({'; '.join(problems)})")
     kind = config["kind"]
     if kind not in _LOADERS and kind in _PROVIDERS:
         importlib.import_module(_PROVIDERS[kind])
@@ -152,22 +97,8 @@ def load_policy(path: str | os.PathLike[str]) -> Policy:
         raise DataError(
             f"{file}: unknown policy kind {kind!r}; known: {sorted(set(_LOADERS) | set(_PROVIDERS))}"
         )
-    if config.get("format_version", 1) > FORMAT_VERSION:
-        raise DataError(
-            f"{file}: written by a newer apprentice (format {config['format_version']}); upgrade"
-        )
     obs_space = space_from_json(config["observation_space"], f"{file}, observation_space")
     act_space = space_from_json(config["action_space"], f"{file}, action_space")
-    tensors: dict[str, Any] = {}
-    weights = folder / WEIGHTS_FILE
-    if weights.is_file():
-        from safetensors import SafetensorError
-        from safetensors.torch import load_file
-
-        try:
-            tensors = load_file(weights)
-        except (SafetensorError, OSError) as exc:
-            raise DataError(f"{weights}: unreadable weights ({exc})") from exc
     try:
         return _LOADERS[kind](config, tensors, obs_space, act_space)
     except (KeyError, TypeError, ValueError, RuntimeError, UserError) as exc:
@@ -177,15 +108,6 @@ def load_policy(path: str | os.PathLike[str]) -> Policy:
         raise DataError(
             f"{folder}: config.json and model.safetensors do not make a {kind} policy ({detail})"
         ) from exc
-
-
-def load_weights(module: Any, tensors: Mapping[str, Any]) -> None:
-    """``module.load_state_dict(tensors)``, a :class:`DataError` when they do not match."""
-    try:
-        module.load_state_dict(dict(tensors))
-    except RuntimeError as exc:
-        detail = " ".join(str(exc).split())[:300]
-        raise DataError(f"model.safetensors does not match config.json ({detail})") from exc
 
 
 def check_batch(obs: np.ndarray, space: gym.Space[Any]) -> int:

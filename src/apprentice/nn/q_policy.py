@@ -19,8 +19,9 @@ from gymnasium import spaces
 
 from apprentice.errors import UserError
 from apprentice.nn.networks import build_network, default_architecture
-from apprentice.nn.policy import Policy, check_batch, load_weights, register_kind
+from apprentice.nn.policy import Policy, check_batch, register_kind
 from apprentice.nn.torch_policy import ObservationEncoder
+from apprentice.saved import load_weights
 
 
 def check_epsilon(epsilon: float) -> float:

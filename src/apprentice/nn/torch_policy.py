@@ -28,7 +28,8 @@ from torch import nn
 from apprentice.errors import UserError
 from apprentice.nn.heads import ActionHead, CategoricalHead, GaussianHead
 from apprentice.nn.networks import build_network, default_architecture, flat_dim, image_layout
-from apprentice.nn.policy import Policy, check_batch, load_weights, register_kind
+from apprentice.nn.policy import Policy, check_batch, register_kind
+from apprentice.saved import load_weights
 
 OBS_CLIP = 10.0
 """Normalised observations are clipped to ``[-OBS_CLIP, OBS_CLIP]``."""

@@ -15,7 +15,8 @@ The learner's reward is one of :data:`REWARD_FORMS` (:func:`reward_from_logits`)
 * ``logit``: ``log D - log(1 - D) = z``, AIRL's form, with no bias towards long or short episodes.
 * ``negative``: ``log D = -softplus(-z) <= 0``; favours ending episodes early.
 
-A pair is ``x = (s, a)``, or ``(s, s')`` for demonstrations without actions (``state_only``).
+A network reads ``x = (s, a)``, ``(s, s')`` (GAIL from demonstrations without actions) or ``s``
+alone (AIRL's state-only reward and its shaping potential): see :data:`INPUTS`.
 """
 
 from __future__ import annotations
@@ -34,6 +35,8 @@ from apprentice.nn.networks import NATURE_CONV, SMALL_CONV, cnn, flat_dim, image
 from apprentice.nn.torch_policy import OBS_CLIP, ObservationEncoder
 
 REWARD_FORMS = ("positive", "logit", "negative")
+INPUTS = ("state-action", "transition", "state")
+"""What a :class:`Discriminator` reads: ``(s, a)``, ``(s, s')`` or ``s``."""
 
 
 def discriminator_loss(expert_logits: torch.Tensor, learner_logits: torch.Tensor) -> torch.Tensor:
@@ -82,7 +85,7 @@ def _action_width(space: gym.Space[Any]) -> int:
 
 
 class Discriminator(nn.Module):
-    """``z(s, a)`` (or ``z(s, s')``): an MLP over vector observations, a CNN trunk for images.
+    """``z(s, a)``, ``z(s, s')`` or ``z(s)``: an MLP over vectors, a CNN trunk for images.
 
     Inputs are encoded as the policies encode them (one-hot discrete actions, images
     channel-first in ``[0, 1]``); vector observations can be standardised by statistics set with
@@ -90,8 +93,8 @@ class Discriminator(nn.Module):
 
     Args:
         observation_space: the env's single observation space.
-        action_space: the env's single action space (ignored when ``state_only``).
-        state_only: discriminate ``(s, s')`` instead of ``(s, a)``.
+        action_space: the env's single action space (read only for ``state-action``).
+        reads: one of :data:`INPUTS`.
         hidden_sizes: hidden widths of the MLP head.
         activation: its activation.
         seed: seeds the initial weights (never torch's global generator).
@@ -102,14 +105,17 @@ class Discriminator(nn.Module):
         observation_space: gym.Space[Any],
         action_space: gym.Space[Any],
         *,
-        state_only: bool = False,
+        reads: str = "state-action",
         hidden_sizes: Sequence[int] = (64, 64),
         activation: str = "tanh",
         seed: int | None = None,
     ) -> None:
         super().__init__()
+        if reads not in INPUTS:
+            raise UserError(f"Discriminator reads {reads!r}: choose one of {', '.join(INPUTS)}")
         self.observation_space, self.action_space = observation_space, action_space
-        self.state_only = state_only
+        self.reads = reads
+        self.hidden_sizes, self.activation = tuple(hidden_sizes), activation
         self.encoder = ObservationEncoder(observation_space)
         layout = image_layout(observation_space)
         with torch.random.fork_rng(devices=[]):
@@ -130,7 +136,11 @@ class Discriminator(nn.Module):
                 conv = NATURE_CONV if min(chw[1:]) >= 36 else SMALL_CONV
                 width = 256
                 self.trunk = nn.Sequential(cnn(chw, width, conv, ()), nn.ReLU())
-            n_in = width * 2 if state_only else width + _action_width(action_space)
+            n_in = {
+                "state-action": lambda: width + _action_width(action_space),
+                "transition": lambda: 2 * width,
+                "state": lambda: width,
+            }[reads]()
             self.head = mlp(n_in, 1, hidden_sizes, activation)
         normalize = layout is None and isinstance(observation_space, spaces.Box)
         self.obs_mean: torch.Tensor | None
@@ -175,10 +185,12 @@ class Discriminator(nn.Module):
         actions: np.ndarray | torch.Tensor | None = None,
         next_obs: np.ndarray | torch.Tensor | None = None,
     ) -> torch.Tensor:
-        """The head's input for a batch: encoded ``(s, a)``, or ``(s, s')`` when state-only."""
-        if self.state_only:
+        """The head's input for a batch: encoded ``(s, a)``, ``(s, s')`` or ``s``."""
+        if self.reads == "state":
+            return self._encode(obs)
+        if self.reads == "transition":
             if next_obs is None:
-                raise UserError("a state-only discriminator needs next_obs")
+                raise UserError("a discriminator of transitions needs next_obs")
             return torch.cat([self._encode(obs), self._encode(next_obs)], -1)
         if actions is None:
             raise UserError("a state-action discriminator needs actions")

@@ -118,6 +118,21 @@ class OnPolicyLearner(Learner):
         self.reward_scaler: RewardScaler | None = None
         self._make_optimizers()
 
+    def fix_obs_normalization(self, mean: np.ndarray, var: np.ndarray) -> None:
+        """Standardise observations by these fixed statistics (e.g. demonstrations') from now on.
+
+        Needs ``normalize_obs``; the running statistics stop updating (and are not saved).
+        """
+        if self.obs_rms is None:
+            raise UserError(
+                f"{type(self).__name__}: fix_obs_normalization needs normalize_obs=True"
+            )
+        module = self.policy_module
+        module.obs_mean.copy_(torch.as_tensor(mean, dtype=torch.float32))  # type: ignore[operator]
+        module.obs_var.copy_(torch.as_tensor(var, dtype=torch.float32))  # type: ignore[operator]
+        self.obs_rms = None
+        self._pending_obs = None
+
     def _make_optimizers(self) -> None:
         """Create ``self.optimizers`` (name -> optimizer) over policy and value parameters.
 

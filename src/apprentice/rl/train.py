@@ -127,7 +127,7 @@ def describe_fields(cls: type[Any], prefix: str = "") -> list[tuple[str, str, st
     return out
 
 
-RUN_ENTRIES = {"policy", "checkpoint", "runs", "train.json"}
+RUN_ENTRIES = {"policy", "checkpoint", "runs", "train.json", "reward.json"}
 """What ``train_expert`` writes into a run folder."""
 
 
@@ -143,9 +143,14 @@ def train_expert(
     overwrite: bool = False,
     checkpoint_every: int = 50_000,
     eval_episodes: int = 20,
+    reward: str | Path | None = None,
     progress: bool = True,
 ) -> dict[str, Any]:
     """Train ``algo`` (default PPO) on ``env_id`` for ``steps`` env steps into ``out``.
+
+    With ``reward`` (a learned reward folder, e.g. a gail or airl run's ``reward/``), the
+    learner optimises that reward instead of the env's; the final evaluation still reports the
+    env's own return. Its path is kept in ``out/reward.json`` so that ``resume`` uses it again.
 
     Returns the summary also written to ``out/train.json``. With ``overwrite``, the run already
     in ``out`` is removed when training starts. With ``resume``, ``out/checkpoint`` is loaded
@@ -160,6 +165,25 @@ def train_expert(
     if checkpoint_every < 1 or eval_episodes < 1 or (steps is not None and steps < 1):
         raise UserError("--steps, --checkpoint-every and --eval-episodes must be at least 1")
     entries = {p.name for p in folder.iterdir()} if folder.is_dir() else set()
+    reward_file = folder / "reward.json"
+    if resume:
+        saved = json.loads(reward_file.read_text())["reward"] if reward_file.is_file() else None
+        if reward is not None and str(Path(reward).resolve()) != saved:
+            raise UserError(f"--resume: the run in {folder} was trained with --reward {saved}")
+        reward = saved
+    reward_fn = None
+    if reward is not None:
+        from apprentice.rewards import load_reward
+        from apprentice.rl.common import check_spaces
+
+        reward_fn = load_reward(reward)
+        probe = make_vec(env_id, 1)
+        try:
+            check_spaces(probe, reward_fn.observation_space, reward_fn.action_space)
+        except UserError as exc:
+            raise UserError(f"--reward {reward}: does not fit {env_id}: {exc}") from exc
+        finally:
+            probe.close()
     if resume:
         if overrides:
             raise UserError("--resume continues a run with its saved config; drop --set")
@@ -200,6 +224,8 @@ def train_expert(
     env = make_vec(env_id, n_envs)
     eval_env = make_vec(env_id, min(n_envs, eval_episodes))
     folder.mkdir(parents=True, exist_ok=True)
+    if reward is not None and not resume:
+        reward_file.write_text(json.dumps({"reward": str(Path(reward).resolve())}) + "\n")
     next_save = [learner.env_steps + checkpoint_every]
     total = DEFAULT_STEPS if steps is None else steps
 
@@ -212,10 +238,21 @@ def train_expert(
     steps0, start = learner.env_steps, time.perf_counter()
     try:
         if resume:
-            learner.resume(env, callback=save_periodically, log_dir=log_dir, progress=progress)
+            learner.resume(
+                env,
+                reward_fn=reward_fn,
+                callback=save_periodically,
+                log_dir=log_dir,
+                progress=progress,
+            )
         else:
             learner.learn(
-                env, total, callback=save_periodically, log_dir=log_dir, progress=progress
+                env,
+                total,
+                reward_fn=reward_fn,
+                callback=save_periodically,
+                log_dir=log_dir,
+                progress=progress,
             )
         train_s = time.perf_counter() - start
         learner.save(ckpt, overwrite=True)
@@ -247,6 +284,7 @@ def train_expert(
         },
         "policy": str(folder / "policy"),
         "checkpoint": str(ckpt),
+        "reward": None if reward is None else str(Path(reward).resolve()),
     }
     (folder / "train.json").write_text(json.dumps(summary, indent=2) + "\n")
     return summary

@@ -1,0 +1,127 @@
+"""Peer runner: the `imitation` library's (1.0.1) GAIL and AIRL, as its documentation sets them up.
+
+Runs in the peer virtual env (``benchmarks/peers/README.md``) and never imports apprentice; it
+reads the demos ``.npz`` apprentice exports (helpers shared with ``imitation_bc_dagger.py``).
+
+Setup per imitation's GAIL/AIRL tutorials for CartPole: stable-baselines3 PPO (``MlpPolicy``,
+batch_size 64, ent_coef 0, learning_rate 4e-4, gamma 0.95, n_epochs 5) on 8 envs (``make_vec_env``
+with ``RolloutInfoWrapper``); GAIL's ``BasicRewardNet`` and AIRL's ``BasicShapedRewardNet`` with
+``RunningNorm`` inputs; ``demo_batch_size`` 1024 (or all the demonstrated steps, if fewer),
+``gen_replay_buffer_capacity`` 512, ``n_disc_updates_per_round`` 8 (GAIL) / 16 (AIRL),
+``allow_variable_horizon`` (its episodes end early; imitation warns this biases the result).
+Every ``--eval-every`` generator steps (one round; ``--steps`` is rounded up to whole ones) the policy plays ``--check-episodes`` seeded episodes
+(untimed) to find when it first reaches ``--threshold`` of the expert-normalized return; at the
+end it plays ``--eval-episodes`` episodes, episode i from ``reset(seed=1000 + i)``.
+
+    /work/peer-venvs/imitation/bin/python benchmarks/peers/imitation_adversarial.py \\
+        --env CartPole-v1 --demos demos.npz --algo gail --steps 200000 \\
+        --random-return 22 --expert-return 500 --out peer.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+from imitation.algorithms.adversarial.airl import AIRL
+from imitation.algorithms.adversarial.gail import GAIL
+from imitation.data.wrappers import RolloutInfoWrapper
+from imitation.rewards.reward_nets import BasicRewardNet, BasicShapedRewardNet
+from imitation.util.networks import RunningNorm
+from imitation.util.util import make_vec_env
+from stable_baselines3 import PPO
+from stable_baselines3.ppo import MlpPolicy
+
+sys.path.insert(0, str(Path(__file__).parent))
+from imitation_bc_dagger import evaluate, load_demos, policy_act, quiet_logger
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--env", required=True)
+    p.add_argument("--demos", type=Path, required=True)
+    p.add_argument("--n-traj", type=int, default=1)
+    p.add_argument("--algo", choices=("gail", "airl"), required=True)
+    p.add_argument("--steps", type=int, default=200_000)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--eval-every", type=int, default=16_384)
+    p.add_argument("--check-episodes", type=int, default=10)
+    p.add_argument("--eval-episodes", type=int, default=50)
+    p.add_argument("--threshold", type=float, default=0.97)
+    p.add_argument("--random-return", type=float, required=True)
+    p.add_argument("--expert-return", type=float, required=True)
+    p.add_argument("--out", type=Path, required=True)
+    args = p.parse_args()
+
+    demos = load_demos(args.demos)[: args.n_traj]
+    rng = np.random.default_rng(args.seed)
+    venv = make_vec_env(
+        args.env, rng=rng, n_envs=8, post_wrappers=[lambda env, _: RolloutInfoWrapper(env)]
+    )
+    learner = PPO(
+        env=venv,
+        policy=MlpPolicy,
+        batch_size=64,
+        ent_coef=0.0,
+        learning_rate=0.0004,
+        gamma=0.95,
+        n_epochs=5,
+        seed=args.seed,
+        device="cpu",
+    )
+    n_steps = sum(len(t.acts) for t in demos)
+    with tempfile.TemporaryDirectory(prefix="imitation-adv-") as tmp:
+        common = {
+            "demonstrations": demos,
+            "demo_batch_size": min(1024, n_steps),
+            "gen_replay_buffer_capacity": 512,
+            "venv": venv,
+            "gen_algo": learner,
+            "allow_variable_horizon": True,
+            "custom_logger": quiet_logger(tmp),
+            "log_dir": tmp,
+        }
+        if args.algo == "gail":
+            net = BasicRewardNet(
+                venv.observation_space, venv.action_space, normalize_input_layer=RunningNorm
+            )
+            trainer = GAIL(reward_net=net, n_disc_updates_per_round=8, **common)
+        else:
+            net = BasicShapedRewardNet(
+                venv.observation_space, venv.action_space, normalize_input_layer=RunningNorm
+            )
+            trainer = AIRL(reward_net=net, n_disc_updates_per_round=16, **common)
+        span = args.expert_return - args.random_return
+        train_s, reached, done = 0.0, None, 0
+        while done < args.steps:
+            start = time.perf_counter()
+            trainer.train(args.eval_every)  # whole rounds: it refuses fewer steps than one
+            train_s += time.perf_counter() - start
+            done = learner.num_timesteps
+            ret, _ = evaluate(policy_act(learner.policy), args.env, args.check_episodes)
+            if reached is None and (ret - args.random_return) / span >= args.threshold:
+                reached = {"env_steps": done, "train_s": train_s}
+            print(f"imitation {args.algo} {args.env} steps={done} return={ret:.1f}", flush=True)
+        final, std = evaluate(policy_act(learner.policy), args.env, args.eval_episodes)
+    record = {
+        "lib": "imitation",
+        "algo": args.algo,
+        "env": args.env,
+        "n_traj": args.n_traj,
+        "seed": args.seed,
+        "return": final,
+        "std": std,
+        "env_steps": int(done),
+        "train_s": train_s,
+        "reached": reached,
+    }
+    args.out.write_text(json.dumps(record, indent=2) + "\n")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,406 @@
+"""Adversarial imitation: what GAIL and AIRL share.
+
+A discriminator learns to tell the expert's transitions from the generator's, and its judgement
+is the reward of the generator, any on-policy :class:`~apprentice.rl.learner.Learner` driven
+through its ``reward_fn`` (PPO by default, TRPO as in the GAIL paper and seed 003). Each
+generator rollout first trains the discriminator (``disc_updates`` Adam steps, each on a
+minibatch of expert transitions against one of the rollout's and, with ``replay_size``, earlier
+rollouts' transitions: seed 004's replay buffer), then is rewarded by it. The entropy bonus is
+the causal-entropy weight lambda (``entropy_weight`` overrides the learner's ``ent_coef``). With
+``bc``, the policy is first cloned from the demonstrations (seed 004's warm start).
+
+:class:`Adversarial` holds that loop; :class:`~apprentice.il.gail.GAIL` and
+:class:`~apprentice.il.airl.AIRL` say what the discriminator reads and how it scores a
+transition. Episodes may have any length; terminated and truncated stay apart.
+
+**Episode ends** (``absorbing``, on by default). A reward that is never negative (``positive``)
+teaches the generator to make episodes long, one never positive (``negative``) to make them short:
+right for CartPole or for MountainCar, never for both. Following Kostrikov et al. (2019, DAC),
+each terminated transition is followed by the absorbing state after the end, scored by one
+learned logit ``z_abs`` and weighted ``1 / (1 - gamma)`` (the discounted time spent there). The
+discriminator thus learns whether ending looks like the expert (reaching MountainCar's flag) or
+not (dropping CartPole's pole), and every reward is measured from the absorbing state's:
+``r = form(z) - form(z_abs)``, which is right for an RL learner that values an episode's end at 0.
+Truncated episodes (time limits) have no absorbing state.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import torch
+from gymnasium.vector import VectorEnv
+
+from apprentice.data.dataset import Dataset
+from apprentice.errors import UserError
+from apprentice.il.bc import BC, BCConfig
+from apprentice.nn.policy import Policy
+from apprentice.nn.torch_policy import TorchPolicy
+from apprentice.rewards.discriminator import REWARD_FORMS, discriminator_loss
+from apprentice.rewards.learned import LearnedReward
+from apprentice.rl.common import check_fields, check_network_fields
+from apprentice.rl.learner import Callback, Learner
+
+GENERATORS = ("ppo", "trpo", "a2c", "acktr")
+
+Rows = dict[str, torch.Tensor]
+"""A batch of transitions as the discriminator reads them: tensors with one row per transition
+with ``absorbing`` flags and ``weight``, in proportion to which the discriminator draws rows."""
+
+
+@dataclass(frozen=True, kw_only=True)
+class AdversarialConfig:
+    """Settings GAIL and AIRL share; the generator's own settings are its learner's config."""
+
+    reward: str = "positive"
+    """Reward form (see :mod:`apprentice.rewards.discriminator`): positive, logit or negative."""
+
+    disc_updates: int = 2
+    """Discriminator Adam steps per generator rollout."""
+
+    disc_batch_size: int = 256
+    """Expert transitions and generator transitions per discriminator step (each)."""
+
+    disc_learning_rate: float = 1e-3
+    """Discriminator Adam step size."""
+
+    hidden_sizes: tuple[int, ...] = (64, 64)
+    """Hidden widths of the discriminator's MLPs."""
+
+    activation: str = "tanh"
+    """Their activation."""
+
+    replay_size: int = 4096
+    """Generator transitions kept from earlier rollouts for the discriminator (0: this one's);
+    seed 004's replay buffer. It steadies the game once the learner looks like the expert."""
+
+    state_only: bool = False
+    """Read states without actions (what this means is the algorithm's; see its docs)."""
+
+    normalize_obs: bool = True
+    """Standardise vector observations by the demonstrations' statistics: the discriminator's,
+    and the policy's if its learner normalises observations (its statistics then stay fixed)."""
+
+    entropy_weight: float | None = None
+    """Causal-entropy weight lambda: replaces the generator's ``ent_coef`` (None keeps it)."""
+
+    generator: str = "ppo"
+    """The learner built when none is given: ppo, trpo, a2c or acktr (its defaults; it
+    normalises vector observations when ``normalize_obs``)."""
+
+    bc: BCConfig | None = None
+    """Warm-start the policy with behaviour cloning on the demonstrations (None: no warm start)."""
+
+    absorbing: bool = True
+    """Score the absorbing state after an episode's end and measure rewards from it (see above)."""
+
+    absorbing_learning_rate: float = 0.1
+    """Adam step size of the absorbing state's logit: one number that must go as far as logits do."""
+
+    def __post_init__(self) -> None:
+        name = type(self).__name__
+        if self.reward not in REWARD_FORMS:
+            raise UserError(
+                f"{name}.reward: {self.reward!r} is not one of {', '.join(REWARD_FORMS)}"
+            )
+        if self.generator not in GENERATORS:
+            raise UserError(
+                f"{name}.generator: {self.generator!r} is not one of {', '.join(GENERATORS)}"
+            )
+        check_network_fields(self)
+        check_fields(
+            self,
+            positive=(
+                "disc_updates",
+                "disc_batch_size",
+                "disc_learning_rate",
+                "absorbing_learning_rate",
+            ),
+            nonnegative=("replay_size",),
+        )
+        if self.entropy_weight is not None and self.entropy_weight < 0:
+            raise UserError(f"{name}.entropy_weight must be >= 0, got {self.entropy_weight}")
+
+
+def _take(rows: Rows, index: torch.Tensor | slice) -> Rows:
+    return {k: v[index] for k, v in rows.items()}
+
+
+def _cat(a: Rows, b: Rows | None) -> Rows:
+    return a if b is None else {k: torch.cat([v, b[k]]) for k, v in a.items()}
+
+
+def _sample(rows: Rows, n: int, generator: torch.Generator) -> torch.Tensor:
+    """``n`` row indices drawn with replacement, in proportion to ``rows["weight"]``."""
+    return torch.multinomial(rows["weight"], n, replacement=True, generator=generator)
+
+
+def build_generator(
+    config: AdversarialConfig, seed: int, observation_space: gym.Space[Any] | None = None
+) -> Learner:
+    """The learner ``config.generator`` names, with its defaults.
+
+    With ``config.normalize_obs`` and vector observations, its policy standardises them (by the
+    demonstrations' statistics, fixed, once :class:`Adversarial` sets it up): MountainCar's
+    velocity is ~100x smaller than its position, and a policy that sees it unscaled never
+    learns to swing.
+    """
+    from apprentice.rl.train import learner_class
+
+    cls = learner_class(config.generator)
+    gen_config = cls.config_class()
+    vector = isinstance(observation_space, gym.spaces.Box) and len(observation_space.shape) == 1
+    if config.normalize_obs and vector and hasattr(gen_config, "normalize_obs"):
+        gen_config = dataclasses.replace(gen_config, normalize_obs=True)
+    if config.entropy_weight is not None:
+        gen_config = dataclasses.replace(gen_config, ent_coef=config.entropy_weight)
+    return cls(gen_config, seed=seed)
+
+
+@dataclass(frozen=True)
+class AdversarialResult:
+    """What :func:`~apprentice.il.gail.gail` and :func:`~apprentice.il.airl.airl` produce."""
+
+    policy: Policy
+    reward: LearnedReward
+    """The learned reward (see :meth:`Adversarial.learned_reward`)."""
+    env_steps: int
+    train_s: float
+
+
+class Adversarial(ABC):
+    """The adversarial loop of GAIL and AIRL (one level of base class; see the module docs).
+
+    Args:
+        demos: expert trajectories, of any lengths.
+        config: settings; the subclass's config defaults when None.
+        learner: the generator, an on-policy learner not yet trained, or one to continue.
+        seed: seeds the discriminator, its minibatches, the BC warm start and a built learner.
+    """
+
+    config_class: type[AdversarialConfig] = AdversarialConfig
+    name = ""
+
+    def __init__(
+        self,
+        demos: Dataset,
+        config: AdversarialConfig | None = None,
+        *,
+        learner: Learner | None = None,
+        seed: int = 0,
+    ) -> None:
+        self.config = config if config is not None else self.config_class()
+        if not isinstance(self.config, self.config_class):
+            raise UserError(
+                f"{type(self).__name__} takes a {self.config_class.__name__}, "
+                f"not a {type(self.config).__name__}"
+            )
+        if demos.n_steps == 0:
+            raise UserError(f"{type(self).__name__}: the demonstrations hold no steps")
+        self.demos, self.seed = demos, seed
+        self.learner = (
+            learner
+            if learner is not None
+            else build_generator(self.config, seed, demos.metadata.observation_space)
+        )
+        if self.config.entropy_weight is not None and learner is not None:
+            if not hasattr(learner.config, "ent_coef"):
+                raise UserError(
+                    f"{type(self).__name__}: {type(learner).__name__} has no entropy weight (ent_coef)"
+                )
+            learner.config = dataclasses.replace(
+                learner.config, ent_coef=self.config.entropy_weight
+            )
+        self.gamma = float(getattr(self.learner.config, "gamma", 0.99))
+        self.module = self._build()
+        """The discriminator's networks."""
+        self.z_abs = torch.nn.Parameter(torch.zeros(()))
+        """The absorbing state's logit."""
+        flat = demos.transitions()
+        with torch.no_grad():
+            self._expert = self._rows(flat.obs, flat.actions, flat.next_obs, flat.terminated)
+        groups: list[dict[str, Any]] = [
+            {"params": list(self.module.parameters())},
+            {"params": [self.z_abs], "lr": self.config.absorbing_learning_rate},
+        ]
+        self._optimizer = torch.optim.Adam(groups, self.config.disc_learning_rate)
+        self._generator = torch.Generator().manual_seed(seed)
+        self._replay: Rows | None = None
+        self.metrics: dict[str, float] = {}
+        """The last discriminator update's loss and accuracies."""
+
+    # -- what GAIL and AIRL each define ---------------------------------------------------
+    @abstractmethod
+    def _build(self) -> torch.nn.Module:
+        """Build the discriminator's networks (normalised by the demonstrations); return them."""
+
+    @abstractmethod
+    def _encode(
+        self, obs: np.ndarray, actions: np.ndarray, next_obs: np.ndarray, terminated: np.ndarray
+    ) -> Rows:
+        """Transitions as the discriminator reads them, one row each."""
+
+    @abstractmethod
+    def _logits(self, rows: Rows) -> torch.Tensor:
+        """Logits of transition rows (the absorbing state's rows are replaced by ``z_abs``)."""
+
+    @abstractmethod
+    def learned_reward(self) -> LearnedReward:
+        """A snapshot of the reward learned so far, to save or to train another learner with."""
+
+    def _penalty(self, expert: Rows, learner: Rows) -> torch.Tensor | float:
+        """A regulariser added to the discriminator's loss (none by default)."""
+        return 0.0
+
+    def _rows(
+        self, obs: np.ndarray, actions: np.ndarray, next_obs: np.ndarray, terminated: np.ndarray
+    ) -> Rows:
+        """:meth:`_encode`'s rows, then one absorbing-state row per terminated transition."""
+        term = np.asarray(terminated, dtype=bool)
+        rows = self._encode(obs, actions, next_obs, term)
+        rows["absorbing"] = torch.zeros(len(term), dtype=torch.bool)
+        rows["weight"] = torch.ones(len(term))
+        if self.config.absorbing and term.any():
+            ends = torch.from_numpy(np.flatnonzero(term))
+            after = {k: v[ends] for k, v in rows.items()}  # placeholders: only the flag is read
+            after["absorbing"] = torch.ones(len(ends), dtype=torch.bool)
+            after["weight"] = torch.full((len(ends),), 1 / (1 - self.gamma))
+            rows = {k: torch.cat([v, after[k]]) for k, v in rows.items()}
+        return rows
+
+    def logits(self, rows: Rows) -> torch.Tensor:
+        """Discriminator logits ``z`` of ``rows`` (``D = sigmoid(z)``: the row is the expert's)."""
+        z = self._logits(rows)
+        return torch.where(rows["absorbing"], self.z_abs.expand_as(z), z)
+
+    def reward_offset(self) -> float:
+        """``form(z_abs)``: the absorbing state's reward, which every reward is measured from."""
+        from apprentice.rewards.discriminator import reward_from_logits
+
+        return float(reward_from_logits(self.z_abs.detach(), self.config.reward))
+
+    def _rewards(self, rows: Rows) -> torch.Tensor:
+        """The generator's rewards for the rollout's ``rows``."""
+        from apprentice.rewards.discriminator import reward_from_logits
+
+        return reward_from_logits(self.logits(rows), self.config.reward) - self.reward_offset()
+
+    # -- the loop ---------------------------------------------------------------------------
+    def reward(
+        self, obs: np.ndarray, actions: np.ndarray, next_obs: np.ndarray, terminated: np.ndarray
+    ) -> np.ndarray:
+        """The :data:`~apprentice.rl.common.RewardFn` the generator learns from.
+
+        Trains the discriminator on these (the rollout's) transitions first, then rewards them.
+        """
+        cfg = self.config
+        with torch.no_grad():
+            rows = self._rows(obs, actions, next_obs, terminated)
+        pool = _cat(rows, self._replay)
+        self.module.train()
+        with torch.enable_grad():
+            for _ in range(cfg.disc_updates):
+                self._step(pool)
+        self.module.eval()
+        if cfg.replay_size:
+            self._replay = _take(pool, slice(0, cfg.replay_size))
+        with torch.no_grad():
+            rewards = self._rewards(_take(rows, slice(0, len(obs))))
+        return rewards.numpy()
+
+    def _step(self, pool: Rows) -> None:
+        cfg, g = self.config, self._generator
+        n = cfg.disc_batch_size
+        expert = _take(self._expert, _sample(self._expert, n, g))
+        learner = _take(pool, _sample(pool, n, g))
+        expert_z, learner_z = self.logits(expert), self.logits(learner)
+        loss = discriminator_loss(expert_z, learner_z) + self._penalty(expert, learner)
+        self._optimizer.zero_grad(set_to_none=True)
+        loss.backward()  # type: ignore[no-untyped-call]
+        self._optimizer.step()
+        self.metrics = {
+            "disc_loss": float(loss.detach()),
+            "disc_expert_accuracy": float((expert_z > 0).float().mean()),
+            "disc_learner_accuracy": float((learner_z < 0).float().mean()),
+        }
+
+    def learn(
+        self,
+        env: str | gym.Env[Any, Any] | VectorEnv,
+        total_steps: int,
+        *,
+        callback: Callback | None = None,
+        log_dir: str | None = None,
+        progress: bool = True,
+    ) -> Policy:
+        """Train for ``total_steps`` more generator env steps; return the policy."""
+        learner = self.learner
+        first = learner.env is None and learner.env_steps == 0
+        vec = learner.setup(env)
+        if first and self.config.normalize_obs and getattr(learner, "obs_rms", None) is not None:
+            obs = self.demos.transitions().obs.reshape(self.demos.n_steps, -1).astype(np.float64)
+            learner.fix_obs_normalization(obs.mean(0), obs.var(0))  # type: ignore[attr-defined]
+        if first and self.config.bc is not None:
+            self._warm_start(self.config.bc)
+
+        def with_disc_metrics(lrn: Learner, metrics: dict[str, float]) -> bool | None:
+            metrics.update(self.metrics)
+            return None if callback is None else callback(lrn, metrics)
+
+        return learner.learn(
+            vec,
+            total_steps,
+            reward_fn=self.reward,
+            callback=with_disc_metrics,
+            log_dir=log_dir,
+            progress=progress,
+        )
+
+    @classmethod
+    def train(
+        cls,
+        env: str | gym.Env[Any, Any] | VectorEnv,
+        demos: Dataset,
+        total_steps: int,
+        config: AdversarialConfig | None = None,
+        *,
+        learner: Learner | None = None,
+        seed: int = 0,
+        callback: Callback | None = None,
+        log_dir: str | None = None,
+        progress: bool = True,
+    ) -> AdversarialResult:
+        """Build a run on ``demos`` and train it for ``total_steps`` generator env steps.
+
+        This is :func:`~apprentice.il.gail.gail` and :func:`~apprentice.il.airl.airl`; the
+        arguments are those of the constructor and of :meth:`learn`.
+        """
+        start = time.perf_counter()
+        run = cls(demos, config, learner=learner, seed=seed)
+        policy = run.learn(env, total_steps, callback=callback, log_dir=log_dir, progress=progress)
+        return AdversarialResult(
+            policy=policy,
+            reward=run.learned_reward(),
+            env_steps=run.learner.env_steps,
+            train_s=time.perf_counter() - start,
+        )
+
+    def _warm_start(self, bc_config: BCConfig) -> None:
+        policy = self.learner.policy
+        if not isinstance(policy, TorchPolicy):
+            raise UserError(
+                f"{type(self).__name__}: BC warm start needs a torch policy, not "
+                f"{type(policy).__name__}"
+            )
+        copy = policy.copy()  # fit a copy: BC re-flattens the parameters it trains
+        meta = self.demos.metadata
+        BC(meta.observation_space, meta.action_space, bc_config, seed=self.seed, policy=copy).fit(
+            self.demos, progress=False
+        )
+        policy.module.load_state_dict(copy.module.state_dict())  # copies into the learner's views

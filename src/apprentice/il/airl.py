@@ -1,0 +1,125 @@
+"""AIRL (Fu, Luo & Levine 2018): adversarial imitation whose discriminator holds a reward.
+
+The discriminator is ``D = exp(f) / (exp(f) + pi(a|s))``, so its logit is ``z = f - log pi(a|s)``
+with the generator's current policy ``pi`` and::
+
+    f(s, a, s') = g(s[, a]) + gamma * (1 - terminated) * h(s') - h(s)
+
+``g`` is the reward and ``h`` a shaping potential that absorbs what depends on the dynamics;
+``state_only`` (the default) makes ``g`` a function of the state alone, the form Fu et al. show
+to transfer. The generator's reward is the config's form of ``z`` (``logit``: ``f - log pi``,
+the maximum-entropy RL reward of the paper).
+
+**Episode ends.** ``h`` of a terminal state's successor is 0 (the episodic convention), which
+leaves the level of ``g`` free: adding a constant to ``g`` and to ``h`` changes ``f`` only at the
+last step, so a ``g`` learned without care may be negative everywhere and teach a fresh learner
+to end episodes early (or positive, and never to end them). The absorbing state of
+:mod:`apprentice.il.adversarial` (its logit ``z_abs`` is the absorbing state's ``g``, and ``log pi``
+there is 0: it has one action) fixes that level, so the exported reward is ``g - z_abs``: exactly
+right for an RL learner that values the end of an episode at 0.
+
+For Box actions, ``log pi`` is read at the actions the env received (clipped to the space).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+from torch import nn
+
+from apprentice.errors import UserError
+from apprentice.il.adversarial import Adversarial, AdversarialConfig, Rows
+from apprentice.nn.torch_policy import TorchPolicy
+from apprentice.rewards.discriminator import Discriminator
+from apprentice.rewards.learned import LearnedReward
+
+
+@dataclass(frozen=True, kw_only=True)
+class AIRLConfig(AdversarialConfig):
+    """AIRL settings (the shared ones are :class:`~apprentice.il.adversarial.AdversarialConfig`'s)."""
+
+    reward: str = "positive"
+    """Reward form of ``z = f - log pi``: positive (steadier in our CartPole runs), logit (the
+    paper's ``f - log pi``) or negative; measured from the absorbing state's either way."""
+
+    state_only: bool = True
+    """The reward ``g`` reads the state alone (the form that transfers); False: ``g(s, a)``."""
+
+
+class AIRLNets(nn.Module):
+    """AIRL's reward ``g`` and shaping potential ``h``."""
+
+    def __init__(self, g: Discriminator, h: Discriminator) -> None:
+        super().__init__()
+        self.g, self.h = g, h
+
+
+class AIRL(Adversarial):
+    """Adversarial inverse RL on ``demos`` (see the module docs and :class:`Adversarial`)."""
+
+    config_class = AIRLConfig
+    name = "airl"
+    config: AIRLConfig
+
+    def _build(self) -> nn.Module:
+        cfg, meta = self.config, self.demos.metadata
+
+        def net(reads: str, seed: int) -> Discriminator:
+            d = Discriminator(
+                meta.observation_space,
+                meta.action_space,
+                reads=reads,
+                hidden_sizes=cfg.hidden_sizes,
+                activation=cfg.activation,
+                seed=seed,
+            )
+            if cfg.normalize_obs:
+                d.set_normalization(self.demos.transitions().obs)
+            return d
+
+        self.nets = AIRLNets(
+            net("state" if cfg.state_only else "state-action", self.seed),
+            net("state", self.seed + 1),
+        )
+        return self.nets
+
+    def _encode(
+        self, obs: np.ndarray, actions: np.ndarray, next_obs: np.ndarray, terminated: np.ndarray
+    ) -> Rows:
+        return {
+            "obs": torch.from_numpy(np.array(obs)),
+            "actions": torch.from_numpy(np.array(actions)),
+            "next_obs": torch.from_numpy(np.array(next_obs)),
+            "terminated": torch.from_numpy(np.asarray(terminated, dtype=np.float32)),
+        }
+
+    def f(self, rows: Rows) -> torch.Tensor:
+        """``g(s[, a]) + gamma (1 - terminated) h(s') - h(s)`` of each row."""
+        nets = self.nets
+        g = nets.g(rows["obs"], rows["actions"], rows["next_obs"])
+        h, h_next = nets.h(rows["obs"]), nets.h(rows["next_obs"])
+        out: torch.Tensor = g + self.gamma * (1 - rows["terminated"]) * h_next - h
+        return out
+
+    def _logits(self, rows: Rows) -> torch.Tensor:
+        """``f - log pi(a|s)`` of each row."""
+        policy = self.learner.policy
+        if not isinstance(policy, TorchPolicy):
+            raise UserError(
+                f"AIRL needs a torch policy's log-probabilities, not {type(policy).__name__}"
+            )
+        with torch.no_grad():
+            log_pi = policy.log_prob(rows["obs"], rows["actions"])
+        return self.f(rows) - log_pi
+
+    def learned_reward(self) -> LearnedReward:
+        """``g - z_abs``: the reward, measured from the absorbing state's."""
+        return LearnedReward(
+            self.nets.g, form="logit", offset=float(self.z_abs.detach()), source="airl"
+        )
+
+
+airl = AIRL.train
+"""Run AIRL for ``total_steps`` generator env steps (see :meth:`Adversarial.train`)."""
