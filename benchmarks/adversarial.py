@@ -15,6 +15,11 @@ on the 50 episodes. The peer, imitation 1.0.1 (its GAIL/AIRL tutorial settings, 
 ``--peer-cells`` with the same checks. One torch thread each; nothing else should run meanwhile.
 
     python benchmarks/adversarial.py [--envs CartPole-v1] [--trajs 1,4] [--seeds 0] [--no-peer]
+    python benchmarks/adversarial.py --envs CartPole-v1 --algos airl --trajs 1 --seeds 0,1,2,3 \
+        --no-peer --retrain 200000 --out benchmarks/results/airl_retrain.json
+
+``--retrain N`` also trains a fresh PPO (``gamma=0.995``, ``normalize_reward=True``) for N steps
+on each AIRL run's exported reward and scores it on the env's own reward (``retrain``).
 
 Prints a table and writes benchmarks/results/adversarial.json.
 """
@@ -40,6 +45,7 @@ from apprentice.envs import make_vec
 from apprentice.eval import evaluate
 from apprentice.il import AIRLConfig, GAILConfig, airl, gail
 from apprentice.nn import RandomPolicy
+from apprentice.rl import PPO, PPOConfig
 from apprentice.rl.learner import Learner
 from bc_dagger import DEFAULT_PEER, EVAL_SEED, EXPERTS, expert_for, score
 
@@ -62,6 +68,7 @@ def run_ours(
     seed: int,
     threshold: float,
     episodes: int,
+    retrain: int = 0,
 ) -> dict[str, Any]:
     rnd, exp = refs
     check_env = make_vec(env_id, CHECK_EPISODES)
@@ -103,6 +110,14 @@ def run_ours(
         "train_s": train_s,
         "reached": reached,
     }
+    if retrain and algo == "airl":
+        fresh = PPO(PPOConfig(normalize_reward=True, gamma=0.995), seed=seed)
+        policy = fresh.learn(env_id, retrain, reward_fn=result.reward, progress=False)
+        record["retrain"] = {
+            "env_steps": retrain,
+            "normalized": (score(policy, env_id, episodes) - rnd) / (exp - rnd),
+        }
+        print(f"  retrained PPO on the AIRL reward: {record['retrain']}", flush=True)
     print(
         f"apprentice {algo} {env_id} n_traj={len(demos)} seed={seed} return={ret:.1f} "
         f"normalized={record['normalized']:.3f} reached={reached} train_s={train_s:.1f}",
@@ -158,6 +173,7 @@ def main() -> None:
     parser.add_argument("--episodes", type=int, default=50)
     parser.add_argument("--peer-cells", default="CartPole-v1:1", help="ENV:K,... for imitation")
     parser.add_argument("--no-peer", action="store_true")
+    parser.add_argument("--retrain", type=int, default=0, help="PPO steps on AIRL's reward")
     parser.add_argument("--peer-python", type=Path, default=DEFAULT_PEER)
     parser.add_argument(
         "--experts", type=Path, default=Path(__file__).parent / "results" / "experts"
@@ -201,6 +217,7 @@ def main() -> None:
                             seed,
                             args.threshold,
                             args.episodes,
+                            args.retrain,
                         )
                     )
                     if (env_id, str(k)) in peer_cells and seed == seeds[0]:
@@ -295,6 +312,13 @@ def report(
                     at(peer, "train_s"),
                 )
     Console(width=170).print(table)
+    retrained = [r for r in records if "retrain" in r]
+    for r in retrained:
+        print(
+            f"fresh PPO on the AIRL reward of {r['env']} k={r['n_traj']} seed={r['seed']}: "
+            f"{r['retrain']['normalized']:.3f} after {r['retrain']['env_steps']} steps "
+            f"(AIRL's own policy {r['normalized']:.3f})"
+        )
     print("paper GAIL at 1 trajectory:", PAPER_GAIL)
     for line in REFERENCE_PEER.values():
         print(line)

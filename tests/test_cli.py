@@ -713,10 +713,6 @@ def _check_quickstart(proc: subprocess.CompletedProcess[str], out: Path) -> None
     assert (out / "demos" / "data" / "main_data.hdf5").is_file()
 
 
-def test_quickstart(tmp_path: Path) -> None:
-    out = tmp_path / "Q"
-    _check_quickstart(run_cli("quickstart", "--out", out, cwd=tmp_path), out)
-
-
 def test_quickstart_relative_out(tmp_path: Path) -> None:
+    # one full run: a relative --out is the harder case; an absolute one resolves trivially
     _check_quickstart(run_cli("quickstart", "--out", "Q", cwd=tmp_path), tmp_path / "Q")

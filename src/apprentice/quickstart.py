@@ -43,7 +43,7 @@ class QuickstartConfig:
     dagger_rounds: int = 2
     """DAgger rounds after its initial behaviour cloning."""
 
-    adversarial_steps: int = 200_000
+    adversarial_steps: int = 300_000
     """Generator env steps of GAIL and AIRL, which learn from the first demonstration only."""
 
     eval_episodes: int = 50
@@ -184,7 +184,8 @@ def _imitators(
     trained = [("bc", bc.policy, bc_s), ("dagger", result.policy, result.train_s)]
     one = dataset.take(1)
     for name, run in (("gail", gail), ("airl", airl)):
-        adv = run(env, one, config.adversarial_steps, seed=config.seed, progress=progress)
+        # the env id, not the 8-copy env: the generator steps its own n_envs (32 for PPO)
+        adv = run(config.env_id, one, config.adversarial_steps, seed=config.seed, progress=progress)
         adv.reward.save(out / f"{name}-reward", overwrite=(out / f"{name}-reward").is_dir())
         trained.append((name, adv.policy, adv.train_s))
     for name, policy, _ in trained:

@@ -131,3 +131,20 @@ def test_same_seed_same_run() -> None:
         assert torch.equal(t, b.reward.net.state_dict()[name]), name
     for name, t in a.policy.tensors().items():
         assert torch.equal(t, b.policy.tensors()[name]), name
+
+
+@pytest.mark.parametrize("algo", ["gail", "airl"])
+def test_continuous_actions(algo: str) -> None:
+    """Box actions (Pendulum): the discriminator reads them, AIRL's log pi is a Gaussian's."""
+    from apprentice.il import GAILConfig, gail
+
+    env = gym.make_vec("Pendulum-v1", num_envs=1)
+    demos = Dataset.from_trajectories(
+        collect(scripted_expert("pendulum"), env, n_episodes=1, seed=0, deterministic=True), env=env
+    )
+    run, config = (gail, GAILConfig()) if algo == "gail" else (airl, AIRLConfig(state_only=False))
+    result = run("Pendulum-v1", demos, 2048, config, seed=0, progress=False)  # type: ignore[operator]
+    flat = demos.transitions()
+    rewards = result.reward(flat.obs, flat.actions, flat.next_obs, flat.terminated)
+    assert rewards.shape == (demos.n_steps,) and np.isfinite(rewards).all()
+    assert result.env_steps >= 2048
