@@ -42,7 +42,7 @@ from apprentice.errors import UserError
 from apprentice.il.bc import BC, BCConfig
 from apprentice.nn.policy import Policy
 from apprentice.nn.torch_policy import TorchPolicy
-from apprentice.rewards.discriminator import REWARD_FORMS, discriminator_loss
+from apprentice.rewards.discriminator import REWARD_FORMS, Discriminator, discriminator_loss
 from apprentice.rewards.learned import LearnedReward
 from apprentice.rl.common import check_fields, check_network_fields
 from apprentice.rl.learner import Callback, Learner
@@ -240,11 +240,31 @@ class Adversarial(ABC):
     def _build(self) -> torch.nn.Module:
         """Build the discriminator's networks (normalised by the demonstrations); return them."""
 
-    @abstractmethod
+    def _network(self, reads: str, seed: int) -> Discriminator:
+        """A discriminator network of the config's shape, normalised by the demonstrations."""
+        cfg, meta = self.config, self.demos.metadata
+        net = Discriminator(
+            meta.observation_space,
+            meta.action_space,
+            reads=reads,
+            hidden_sizes=cfg.hidden_sizes,
+            activation=cfg.activation,
+            seed=seed,
+        )
+        if cfg.normalize_obs:
+            net.set_normalization(self.demos.transitions().obs)
+        return net
+
     def _encode(
         self, obs: np.ndarray, actions: np.ndarray, next_obs: np.ndarray, terminated: np.ndarray
     ) -> Rows:
-        """Transitions as the discriminator reads them, one row each."""
+        """Transitions as tensor rows, raw (so that an image network's CNN learns through them)."""
+        return {
+            "obs": torch.from_numpy(np.array(obs)),
+            "actions": torch.from_numpy(np.array(actions)),
+            "next_obs": torch.from_numpy(np.array(next_obs)),
+            "terminated": torch.from_numpy(np.asarray(terminated, dtype=np.float32)),
+        }
 
     @abstractmethod
     def _logits(self, rows: Rows) -> torch.Tensor:

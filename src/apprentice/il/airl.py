@@ -25,7 +25,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import numpy as np
 import torch
 from torch import nn
 
@@ -64,36 +63,9 @@ class AIRL(Adversarial):
     config: AIRLConfig
 
     def _build(self) -> nn.Module:
-        cfg, meta = self.config, self.demos.metadata
-
-        def net(reads: str, seed: int) -> Discriminator:
-            d = Discriminator(
-                meta.observation_space,
-                meta.action_space,
-                reads=reads,
-                hidden_sizes=cfg.hidden_sizes,
-                activation=cfg.activation,
-                seed=seed,
-            )
-            if cfg.normalize_obs:
-                d.set_normalization(self.demos.transitions().obs)
-            return d
-
-        self.nets = AIRLNets(
-            net("state" if cfg.state_only else "state-action", self.seed),
-            net("state", self.seed + 1),
-        )
+        reads = "state" if self.config.state_only else "state-action"
+        self.nets = AIRLNets(self._network(reads, self.seed), self._network("state", self.seed + 1))
         return self.nets
-
-    def _encode(
-        self, obs: np.ndarray, actions: np.ndarray, next_obs: np.ndarray, terminated: np.ndarray
-    ) -> Rows:
-        return {
-            "obs": torch.from_numpy(np.array(obs)),
-            "actions": torch.from_numpy(np.array(actions)),
-            "next_obs": torch.from_numpy(np.array(next_obs)),
-            "terminated": torch.from_numpy(np.asarray(terminated, dtype=np.float32)),
-        }
 
     def f(self, rows: Rows) -> torch.Tensor:
         """``g(s[, a]) + gamma (1 - terminated) h(s') - h(s)`` of each row."""

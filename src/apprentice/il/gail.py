@@ -11,11 +11,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import numpy as np
 import torch
 
 from apprentice.il.adversarial import Adversarial, AdversarialConfig, Rows
-from apprentice.rewards.discriminator import Discriminator, gradient_penalty
+from apprentice.rewards.discriminator import gradient_penalty
 from apprentice.rewards.learned import LearnedReward
 from apprentice.rl.common import check_fields
 
@@ -43,28 +42,9 @@ class GAIL(Adversarial):
     config: GAILConfig
 
     def _build(self) -> torch.nn.Module:
-        cfg, meta = self.config, self.demos.metadata
-        self.discriminator = Discriminator(
-            meta.observation_space,
-            meta.action_space,
-            reads="transition" if cfg.state_only else "state-action",
-            hidden_sizes=cfg.hidden_sizes,
-            activation=cfg.activation,
-            seed=self.seed,
-        )
-        if cfg.normalize_obs:
-            self.discriminator.set_normalization(self.demos.transitions().obs)
+        reads = "transition" if self.config.state_only else "state-action"
+        self.discriminator = self._network(reads, self.seed)
         return self.discriminator
-
-    def _encode(
-        self, obs: np.ndarray, actions: np.ndarray, next_obs: np.ndarray, terminated: np.ndarray
-    ) -> Rows:
-        # raw, not encoded: an image discriminator's CNN trunk learns through the logits
-        return {
-            "obs": torch.from_numpy(np.array(obs)),
-            "actions": torch.from_numpy(np.array(actions)),
-            "next_obs": torch.from_numpy(np.array(next_obs)),
-        }
 
     def _inputs(self, rows: Rows) -> torch.Tensor:
         return self.discriminator.inputs(rows["obs"], rows["actions"], rows["next_obs"])
