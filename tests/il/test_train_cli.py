@@ -401,13 +401,17 @@ def test_train_adversarial_saves_policy_and_reward(algo: str, demos: Path, workd
     from apprentice.rewards import load_reward
 
     out = workdir / algo
+    warm = ("--set", "bc.epochs=3")  # setting a field of the optional bc config switches it on
     proc = ok(
-        train(algo, workdir, "CartPole-v1", "--demos", demos, "--out", out, *ADVERSARIAL_BUDGET)
+        train(
+            algo, workdir, "CartPole-v1", "--demos", demos, "--out", out, *warm, *ADVERSARIAL_BUDGET
+        )
     )
     assert proc.stdout.startswith(f"{algo} on CartPole-v1: 1500 demonstrated steps, 1024 env steps")
     assert f"reward in {out / 'reward'}" in proc.stdout
     summary = read_json(out / "train.json")
     assert summary["env_steps"] == 1024 and summary["learner"]["n_envs"] == 4
+    assert summary["config"]["bc"]["epochs"] == 3
     assert summary["learner"]["normalize_obs"] is True  # the built generator's default
     assert summary["eval"]["normalized"] is not None  # the dataset names its expert
     assert {p.name for p in out.iterdir()} == {

@@ -41,7 +41,9 @@ def parse_overrides(
     """``["field=value", ...]`` -> typed keyword arguments for ``config_class``.
 
     A field that is itself a config is set by a dotted name, ``bc.learning_rate=1e-4``; its
-    keyword argument is then a whole config with that field changed.
+    keyword argument is then a whole config with that field changed (for an optional config
+    that defaults to None, such as GAIL's ``bc``, one built from its defaults: setting a field
+    switches it on).
     """
     hints = typing.get_type_hints(config_class)
     names = {f.name for f in dataclasses.fields(config_class)}
@@ -54,7 +56,7 @@ def parse_overrides(
         if not sep:
             raise UserError(f"--set {shown!r}: write FIELD=VALUE, e.g. --set learning_rate=3e-4")
         head, dot, rest = key.partition(".")
-        if head not in names or (dot and not dataclasses.is_dataclass(hints[head])):
+        if head not in names or (dot and _config_class(hints[head]) is None):
             raise UserError(
                 f"--set {shown!r}: {config_class.__name__} has no field {key!r}; "
                 f"fields: {', '.join(sorted(names))}"
@@ -64,12 +66,20 @@ def parse_overrides(
         else:
             out[key] = _convert(hints[key], text.strip(), shown)
     for head, sub in nested.items():
-        sub_class = hints[head]
+        sub_class = _config_class(hints[head])
         try:
             out[head] = sub_class(**parse_overrides(sub_class, sub, f"{prefix}{head}."))
         except TypeError as exc:
             raise UserError(f"--set {prefix}{head}.*: {exc}") from exc
     return out
+
+
+def _config_class(hint: Any) -> Any:
+    """The dataclass a field holds (``C`` or ``C | None``), else None."""
+    if dataclasses.is_dataclass(hint):
+        return hint
+    args = [a for a in typing.get_args(hint) if a is not type(None)]
+    return args[0] if len(args) == 1 and dataclasses.is_dataclass(args[0]) else None
 
 
 def _convert(hint: Any, text: str, item: str) -> Any:
