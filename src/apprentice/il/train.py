@@ -182,19 +182,13 @@ def _generator(config: Any, overrides: Sequence[str], seed: int, obs_space: Any)
 
 def _check(env_id: str, dataset: Any, bc_config: Any) -> None:
     """Errors the run would hit later: the env, the dataset and the BC settings disagree."""
-    from apprentice.envs import make_vec
     from apprentice.il.bc import resolve_loss
     from apprentice.nn.networks import named_architecture
-    from apprentice.rl.common import check_spaces
+    from apprentice.rl.common import check_env_id
 
     meta = dataset.metadata
-    env = make_vec(env_id, 1)
-    try:
-        check_spaces(env, meta.observation_space, meta.action_space)
-    except UserError as exc:
-        raise UserError(f"{env_id} does not match the demonstrations: {exc}") from exc
-    finally:
-        env.close()
+    what = f"{env_id} does not match the demonstrations"
+    check_env_id(env_id, meta.observation_space, meta.action_space, what)
     if bc_config is not None:
         resolve_loss(bc_config.loss, meta.action_space)
         named_architecture(meta.observation_space, bc_config.network)

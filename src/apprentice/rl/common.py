@@ -112,6 +112,17 @@ def check_spaces(vec: VectorEnv, policy_obs: gym.Space[Any], policy_act: gym.Spa
         )
 
 
+def check_env_id(env_id: str, obs: gym.Space[Any], act: gym.Space[Any], what: str) -> None:
+    """:func:`check_spaces` on one copy of ``env_id``; the error starts with ``what``."""
+    env = make_vec(env_id, 1)
+    try:
+        check_spaces(env, obs, act)
+    except UserError as exc:
+        raise UserError(f"{what}: {exc}") from exc
+    finally:
+        env.close()
+
+
 class RunningMeanStd:
     """Running mean and variance over batches (parallel Welford / Chan et al.), in float64."""
 

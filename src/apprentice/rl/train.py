@@ -184,16 +184,11 @@ def train_expert(
     reward_fn = None
     if reward is not None:
         from apprentice.rewards import load_reward
-        from apprentice.rl.common import check_spaces
+        from apprentice.rl.common import check_env_id
 
         reward_fn = load_reward(reward)
-        probe = make_vec(env_id, 1)
-        try:
-            check_spaces(probe, reward_fn.observation_space, reward_fn.action_space)
-        except UserError as exc:
-            raise UserError(f"--reward {reward}: does not fit {env_id}: {exc}") from exc
-        finally:
-            probe.close()
+        what = f"--reward {reward}: does not fit {env_id}"
+        check_env_id(env_id, reward_fn.observation_space, reward_fn.action_space, what)
     if resume:
         if overrides:
             raise UserError("--resume continues a run with its saved config; drop --set")
