@@ -4,6 +4,7 @@ The names most scripts need are here: :func:`collect`, :func:`evaluate`, :func:`
 :func:`load_dataset` and :func:`save_dataset`, with the data types they use.
 """
 
+import apprentice.envs  # noqa: F401  (registers apprentice/<Name>-v0)
 from apprentice.data import (
     Dataset,
     Trajectory,

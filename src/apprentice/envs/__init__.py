@@ -1,6 +1,12 @@
-"""Environments: making Gymnasium envs by id with errors a user can act on.
+"""Environments: our own, registered as ``apprentice/<Name>-v0``, and making any env by id.
 
-Own environment families will be registered here as ``apprentice/<Name>-v0``.
+Importing :mod:`apprentice` registers them, so ``gymnasium.make("apprentice/SensorCar-v0")``
+works after ``import apprentice`` (or as ``gymnasium.make("apprentice.envs:apprentice/...")``).
+
+- ``apprentice/PursuitEvasion-v0``: the two-team pursuit game of seed 003
+  (:mod:`apprentice.envs.pursuit`).
+- ``apprentice/SensorCar-v0``: the three-sensor car in a maze of seed 002
+  (:mod:`apprentice.envs.sensor_car`).
 """
 
 from __future__ import annotations
@@ -12,6 +18,19 @@ import gymnasium as gym
 from gymnasium.vector import VectorEnv
 
 from apprentice.errors import UserError
+
+if "apprentice/PursuitEvasion-v0" not in gym.registry:
+    gym.register(
+        id="apprentice/PursuitEvasion-v0",
+        entry_point="apprentice.envs.pursuit:PursuitEvasionEnv",
+        vector_entry_point="apprentice.envs.pursuit:PursuitVectorEnv",
+    )
+if "apprentice/SensorCar-v0" not in gym.registry:
+    gym.register(
+        id="apprentice/SensorCar-v0",
+        entry_point="apprentice.envs.sensor_car:SensorCarEnv",
+        max_episode_steps=1000,
+    )
 
 
 def _unknown(env_id: str, exc: Exception) -> UserError:

@@ -1,4 +1,9 @@
-"""Hand-written controllers for the Gymnasium classics, usable as experts by name.
+"""Hand-written controllers for the Gymnasium classics and our own envs, usable as experts by name.
+
+``sensor-car`` is :func:`apprentice.envs.sensor_car.avoid`, the wall- and obstacle-avoiding
+driver of ``apprentice/SensorCar-v0``; ``pursuit-evader`` is
+:func:`apprentice.envs.pursuit.evader` for Team Human of ``apprentice/PursuitEvasion-v0``'s
+default game (for other rules, build ``evader(config)`` in Python).
 
 Each is a batched NumPy function of the observation. ``scripted:NAME`` on the command line, or
 :func:`scripted_expert` in Python, gives one as a :class:`~apprentice.nn.Policy`. Returns measured
@@ -14,6 +19,8 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from apprentice.envs.pursuit import PursuitConfig, evader
+from apprentice.envs.sensor_car import avoid
 from apprentice.errors import UserError
 from apprentice.nn.policy import FunctionPolicy, register_kind
 
@@ -62,6 +69,8 @@ SCRIPTED: Mapping[str, Scripted] = {
     "mountaincar": Scripted(mountain_car, "MountainCar-v0"),
     "acrobot": Scripted(acrobot, "Acrobot-v1"),
     "pendulum": Scripted(pendulum, "Pendulum-v1"),
+    "sensor-car": Scripted(avoid, "apprentice/SensorCar-v0"),
+    "pursuit-evader": Scripted(evader(PursuitConfig()), "apprentice/PursuitEvasion-v0"),
 }
 
 

@@ -1,0 +1,55 @@
+"""The two-team pursuit game of seed 003: ``apprentice/PursuitEvasion-v0``.
+
+Team Human (players with goals) against Team Computer (faster players with smaller capture
+windows) on a grid; rules in :class:`PursuitConfig` and :meth:`PursuitGame.step`. Views:
+
+- :class:`PursuitEvasionEnv`: a Gymnasium env for one team against a fixed opponent;
+- :class:`PursuitVectorEnv`: many games stepped at once in NumPy, what
+  ``gymnasium.make_vec("apprentice/PursuitEvasion-v0", num_envs=n)`` gives;
+- :func:`parallel_env`: a PettingZoo ``ParallelEnv`` with every player an agent (needs
+  ``pettingzoo``, extra ``multiagent``).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from apprentice.envs.pursuit.envs import PursuitEvasionEnv, PursuitVectorEnv
+from apprentice.envs.pursuit.game import (
+    ACTIONS,
+    ORIENTATIONS,
+    PursuitConfig,
+    PursuitGame,
+    observation_names,
+)
+from apprentice.envs.pursuit.strategies import (
+    COMPUTER_STRATEGIES,
+    HUMAN_STRATEGIES,
+    chase,
+    collaborative,
+    evader,
+)
+
+
+def parallel_env(config: PursuitConfig | None = None, **kwargs: Any) -> Any:
+    """The PettingZoo ``ParallelEnv`` of the game (``PursuitParallelEnv``)."""
+    from apprentice.envs.pursuit.parallel import PursuitParallelEnv
+
+    return PursuitParallelEnv(config, **kwargs)
+
+
+__all__ = [
+    "ACTIONS",
+    "COMPUTER_STRATEGIES",
+    "HUMAN_STRATEGIES",
+    "ORIENTATIONS",
+    "PursuitConfig",
+    "PursuitEvasionEnv",
+    "PursuitGame",
+    "PursuitVectorEnv",
+    "chase",
+    "collaborative",
+    "evader",
+    "observation_names",
+    "parallel_env",
+]
