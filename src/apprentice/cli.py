@@ -51,7 +51,8 @@ app = typer.Typer(
     pretty_exceptions_enable=False,
 )
 demos_app = typer.Typer(
-    help="Demonstration datasets: record, check, inspect, import, export.", no_args_is_help=True
+    help="Demonstration datasets: record, check, inspect, filter, import, export.",
+    no_args_is_help=True,
 )
 
 Seed = Annotated[int, typer.Option(help="Seed of everything random.")]
@@ -319,6 +320,44 @@ def demos_export(
 
     path = export_npz(load_dataset(dataset), out, overwrite=overwrite)
     console.print(f"wrote {path}")
+
+
+@demos_app.command("filter")
+def demos_filter(
+    dataset: Annotated[str, typer.Argument(help="Dataset folder or Minari id.")],
+    out: Annotated[str, typer.Option(help="Dataset folder, or a Minari id `name-v0`.")],
+    won: Annotated[
+        bool, typer.Option(help="Keep episodes whose last step's info says won (games).")
+    ] = False,
+    min_return: Annotated[
+        float | None, typer.Option(help="Keep episodes whose return is at least this.")
+    ] = None,
+    overwrite: Annotated[bool, typer.Option(help="Replace a dataset already at --out.")] = False,
+) -> None:
+    """Keep the successful episodes of a dataset (won games, or a minimum return)."""
+    from apprentice.data import load_dataset, save_dataset
+
+    if not won and min_return is None:
+        raise UserError("demos filter: say what to keep, --won and/or --min-return R")
+    data = load_dataset(dataset)
+    if won and any(t.infos is None or "won" not in (t.infos[-1] if t.infos else {}) for t in data):
+        raise UserError(
+            f"{dataset}: some episodes have no `won` in their last info (record games with "
+            "`apprentice play` or `demos collect --infos`); use --min-return instead"
+        )
+    if min_return is not None and any(t.rewards is None for t in data):
+        raise UserError(f"{dataset}: some episodes have no rewards; --min-return cannot judge them")
+
+    def keep(t: Any) -> bool:
+        if won and not t.infos[-1]["won"]:
+            return False
+        return min_return is None or float(t.rewards.sum()) >= min_return
+
+    kept = data.filter(keep)
+    if not len(kept):
+        raise UserError(f"{dataset}: no episode of {len(data)} passes the filter; nothing written")
+    path = save_dataset(kept, out, overwrite=overwrite)
+    console.print(f"kept {len(kept)} of {len(data)} episodes ({kept.n_steps} steps) in {path}")
 
 
 app.add_typer(demos_app, name="demos")

@@ -366,3 +366,28 @@ def test_unknown_field_and_finished_game():
     env.step(np.array([STAY]))
     with pytest.raises(UserError, match="reset"):
         env.step(np.array([STAY]))
+
+
+def test_pettingzoo_rewards_and_agents_leaving():
+    starts = ((3, 5, S), (3, 1, S), (7, 0, E))
+    env = parallel_env(starts=starts)
+    obs, _ = env.reset(seed=0)
+    assert env.agents == ["human_0", "computer_0", "computer_1"]
+    assert all(o.shape == (18,) for o in obs.values())
+    _, rewards, terms, truncs, infos = env.step(
+        {"human_0": STAY, "computer_0": FORWARD, "computer_1": STAY}
+    )
+    assert rewards == {"human_0": -1.0, "computer_0": 1.0, "computer_1": 0.0}
+    assert all(terms.values()) and not any(truncs.values())
+    assert infos["human_0"]["winner"] == COMPUTERS_WIN
+    assert env.agents == []
+    # two humans: a captured one leaves, the game goes on for the others
+    env = parallel_env(
+        n_humans=2, computer_speeds=(3, 5), starts=((3, 5, S), (0, 7, E), (3, 1, S), (7, 0, E))
+    )
+    env.reset(seed=0)
+    _, _, terms, _, _ = env.step(
+        {"human_0": STAY, "human_1": STAY, "computer_0": FORWARD, "computer_1": STAY}
+    )
+    assert terms["human_0"] and not terms["human_1"]
+    assert env.agents == ["human_1", "computer_0", "computer_1"]

@@ -134,3 +134,22 @@ def test_cli_play_records_with_the_keyboard_window(tmp_path, monkeypatch, capsys
     text = capsys.readouterr().out
     assert "up: forward" in text and "episode 2: " in text and "2 episodes recorded" in text
     assert len(load_dataset(out)) == 4
+
+
+def test_cli_demos_filter_keeps_won_games(tmp_path, capsys):
+    from apprentice.cli import main
+
+    out = tmp_path / "games"
+    done = play(PURSUIT, record=out, episodes=6, seed=3, source=evader_source(), render=False)
+    n_won = sum(t.infos[-1]["won"] for t in done)
+    assert 0 < n_won < 6
+    with pytest.raises(SystemExit) as exit_:
+        main(["demos", "filter", str(out), "--won", "--out", str(tmp_path / "won")])
+    assert exit_.value.code == 0
+    kept = load_dataset(tmp_path / "won")
+    assert len(kept) == n_won and all(t.infos[-1]["won"] for t in kept)
+    assert f"kept {n_won} of 6 episodes" in capsys.readouterr().out
+    with pytest.raises(SystemExit) as exit_:
+        main(["demos", "filter", str(out), "--out", str(tmp_path / "none")])
+    assert exit_.value.code == 2
+    assert "--won and/or --min-return" in capsys.readouterr().err
