@@ -480,6 +480,26 @@ USER_ERRORS = {
         ],
         ["notpolicy", "not replaced"],
     ),
+    "unknown preset": (
+        ["train", "bc", "CartPole-v1", "--demos", "x", "--out", "x", "--preset", "racing"],
+        ["--preset", "lane-following"],
+    ),
+    "env-set without =": (
+        ["eval", "random", "CartPole-v1", "--env-set", "tracks", "--episodes", "1"],
+        ["--env-set", "KEY=VALUE"],
+    ),
+    "unknown metrics": (
+        ["eval", "random", "CartPole-v1", "--metrics", "laps", "--episodes", "1"],
+        ["--metrics", "driving"],
+    ),
+    "plot without driving metrics": (
+        ["eval", "random", "CartPole-v1", "--plot", "x.png", "--episodes", "1"],
+        ["--plot", "--metrics driving"],
+    ),
+    "render to a video": (
+        ["eval", "random", "CartPole-v1", "--render", "x.mp4", "--episodes", "1"],
+        ["GIF"],
+    ),
 }
 
 
@@ -716,3 +736,114 @@ def _check_quickstart(proc: subprocess.CompletedProcess[str], out: Path) -> None
 def test_quickstart_relative_out(tmp_path: Path) -> None:
     # one full run: a relative --out is the harder case; an absolute one resolves trivially
     _check_quickstart(run_cli("quickstart", "--out", "Q", cwd=tmp_path), tmp_path / "Q")
+
+
+# --- lane following: collect with the simulator expert, driving metrics, paths, a GIF ---------
+
+
+def test_lane_following_collect_eval_driving_plot_and_render(tmp_path: Path) -> None:
+    lane = "apprentice/LaneFollowing-v0"
+    proc = ok(
+        run_cli(
+            "demos",
+            "collect",
+            lane,
+            "--expert",
+            "scripted:pure-pursuit",
+            "--out",
+            tmp_path / "d",
+            "--episodes",
+            "2",
+            "--envs",
+            "2",
+            "--env-set",
+            "seconds=0.5",
+            cwd=tmp_path,
+        )
+    )
+    assert "saved 2 episodes (50 steps" in proc.stdout
+    ok(
+        run_cli(
+            "train",
+            "bc",
+            lane,
+            "--demos",
+            tmp_path / "d",
+            "--out",
+            tmp_path / "bc",
+            "--preset",
+            "lane-following",
+            "--set",
+            "epochs=2",
+            "--eval-episodes",
+            "1",
+            cwd=tmp_path,
+        )
+    )
+    trained = read_json(tmp_path / "bc" / "train.json")
+    assert trained["config"]["learning_rate"] == 1e-3  # the preset's
+    assert trained["config"]["epochs"] == 2  # --set wins over the preset
+    ok(
+        run_cli(
+            "eval",
+            "scripted:pure-pursuit",
+            lane,
+            "--metrics",
+            "driving",
+            "--episodes",
+            "2",
+            "--env-set",
+            "tracks=eval",
+            "--env-set",
+            "seconds=1",
+            "--plot",
+            tmp_path / "p.png",
+            "--render",
+            tmp_path / "r.gif",
+            "--json",
+            tmp_path / "e.json",
+            cwd=tmp_path,
+        )
+    )
+    data = read_json(tmp_path / "e.json")
+    assert len(data["episodes"]) == 2 and data["episodes"][0]["track"] >= 1_000_000
+    assert data["median"]["survival_time"] == pytest.approx(1.0)
+    assert data["median"]["infractions"] == 0.0 and data["median"]["distance"] > 1.0
+    assert (tmp_path / "p.png").stat().st_size > 0 and (tmp_path / "r.gif").stat().st_size > 0
+
+
+def test_highway_merge_collect_and_eval_metrics(tmp_path: Path) -> None:
+    proc = ok(
+        run_cli(
+            "demos",
+            "collect",
+            "merge-v0",
+            "--expert",
+            "scripted:idm-mobil",
+            "--out",
+            tmp_path / "d",
+            "--episodes",
+            "2",
+            "--envs",
+            "2",
+            cwd=tmp_path,
+        )
+    )
+    assert "saved 2 episodes" in proc.stdout
+    ok(
+        run_cli(
+            "eval",
+            "scripted:idm-mobil",
+            "merge-v0",
+            "--metrics",
+            "highway",
+            "--episodes",
+            "3",
+            "--json",
+            tmp_path / "h.json",
+            cwd=tmp_path,
+        )
+    )
+    data = read_json(tmp_path / "h.json")
+    assert data["summary"]["collision_rate"] == 0.0 and data["summary"]["merge_rate"] == 1.0
+    assert len(data["episodes"]) == 3

@@ -7,6 +7,7 @@ DATASET`` for what it reads; an expert is a policy folder, ``random`` or ``scrip
 
 from __future__ import annotations
 
+import json
 import os
 import sys
 import warnings
@@ -68,8 +69,30 @@ Overrides = Annotated[
         "`apprentice expert config ALGO` and `apprentice train config ALGO` list them.",
     ),
 ]
+EnvOptions = Annotated[
+    list[str] | None,
+    typer.Option(
+        "--env-set",
+        help="Keyword argument of the environment, KEY=VALUE (repeatable; VALUE read as JSON, "
+        "else text), e.g. tracks=eval for LaneFollowing's held-out tracks.",
+    ),
+]
 RunSeed = Annotated[int | None, typer.Option(help="Seed of everything random [default: 0].")]
 EvalEpisodes = Annotated[int, typer.Option(min=1, help="Episodes of the final evaluation.")]
+
+
+def _env_kwargs(items: list[str] | None) -> dict[str, Any]:
+    """``--env-set KEY=VALUE`` items as keyword arguments (VALUE as JSON where it parses)."""
+    out: dict[str, Any] = {}
+    for item in items or ():
+        key, sep, value = item.partition("=")
+        if not sep or not key.strip().isidentifier():
+            raise UserError(f"--env-set {item!r}: give KEY=VALUE, e.g. tracks=eval")
+        try:
+            out[key.strip()] = json.loads(value)
+        except json.JSONDecodeError:
+            out[key.strip()] = value
+    return out
 
 
 def _version(value: bool) -> None:
@@ -162,6 +185,7 @@ def demos_collect(
         bool, typer.Option(help="Expert takes its most likely action.")
     ] = False,
     infos: Annotated[bool, typer.Option(help="Keep every step's info dict.")] = False,
+    env_set: EnvOptions = None,
     overwrite: Annotated[bool, typer.Option(help="Replace a dataset already at --out.")] = False,
     description: Annotated[
         str | None, typer.Option(help="Free text stored in the metadata.")
@@ -180,7 +204,7 @@ def demos_collect(
     folder, _ = save_target(out)
     if folder.exists() and not overwrite:
         raise UserError(f"{folder}: already exists; choose another --out, or pass --overwrite")
-    venv = make_vec(env, n_envs)
+    venv = make_vec(env, n_envs, **_env_kwargs(env_set))
     try:
         policy = resolve_expert(
             expert, venv.single_observation_space, venv.single_action_space, seed=seed
@@ -501,6 +525,13 @@ def _train_command(algo: str) -> Any:
             ),
         ] = None,
         set_: Overrides = None,
+        preset: Annotated[
+            str | None,
+            typer.Option(
+                help="Settings made for a task, applied before --set: lane-following "
+                "(bc, dagger, gail on camera images)."
+            ),
+        ] = None,
         seed: RunSeed = None,
         resume: Annotated[
             bool, typer.Option(help="Continue the interrupted dagger/smile run in --out.")
@@ -539,6 +570,7 @@ def _train_command(algo: str) -> Any:
             overwrite=overwrite,
             eval_episodes=eval_episodes,
             steps=steps,
+            preset=preset,
             progress=not quiet,
         )
         ev = summary["eval"]
@@ -645,11 +677,45 @@ def eval_cmd(
     expert_return: Annotated[
         float | None, typer.Option(help="Reference return of the expert.")
     ] = None,
+    metrics: Annotated[
+        str,
+        typer.Option(
+            help="returns (returns, lengths, success, normalized score), driving (seed 004's "
+            "survival time, distance, lateral deviation and time off road, medians; CarRacing) "
+            "or highway (collision rate, mean speed, merge success; highway-env)."
+        ),
+    ] = "returns",
+    plot: Annotated[
+        Path | None, typer.Option(help="--metrics driving: draw the driven paths (PNG) here.")
+    ] = None,
+    render: Annotated[
+        Path | None, typer.Option(help="Also write one episode as an animated GIF here.")
+    ] = None,
+    env_set: EnvOptions = None,
     json_out: JsonOut = None,
     quiet: Quiet = False,
 ) -> None:
     """Evaluate a policy: returns, lengths, success rate, expert-normalized score."""
     _check_json(json_out)
+    if metrics not in ("returns", "driving", "highway"):
+        raise UserError(f"--metrics: {metrics!r} is not one of returns, driving, highway")
+    if plot is not None and metrics != "driving":
+        raise UserError("--plot draws driven paths: give it with --metrics driving")
+    if render is not None and render.suffix.lower() != ".gif":
+        raise UserError(f"--render {render}: the episode is written as a GIF; end the path in .gif")
+    kwargs = _env_kwargs(env_set)
+    if metrics == "highway":
+        _eval_highway(policy, env, episodes, n_envs, seed, deterministic, kwargs, json_out, quiet)
+        if render is not None:
+            _render(policy, env, render, seed, deterministic, kwargs)
+        return
+    if metrics == "driving":
+        _eval_driving(
+            policy, env, episodes, n_envs, seed, deterministic, plot, kwargs, json_out, quiet
+        )
+        if render is not None:
+            _render(policy, env, render, seed, deterministic, kwargs)
+        return
     from apprentice.envs import make_vec
     from apprentice.eval import References, evaluate
     from apprentice.eval.report import table
@@ -660,7 +726,7 @@ def eval_cmd(
         raise UserError("give both --random-return and --expert-return, or neither")
     if expert is not None and random_return is not None:
         raise UserError("give --expert or the two reference returns, not both")
-    venv = make_vec(env, n_envs)
+    venv = make_vec(env, n_envs, **kwargs)
     try:
         obs_space, act_space = venv.single_observation_space, venv.single_action_space
         target = resolve_expert(policy, obs_space, act_space, seed=seed)
@@ -702,6 +768,107 @@ def eval_cmd(
         "references": None if refs is None else vars(refs),
     }
     _write_json(data, json_out)
+    if render is not None:
+        _render(policy, env, render, seed, deterministic, kwargs)
+
+
+def _policy_for(policy: str, env: str, seed: int, kwargs: dict[str, Any]) -> Any:
+    """The policy ``policy`` names, checked against the spaces of ``env`` made with ``kwargs``."""
+    from apprentice.envs import make
+    from apprentice.experts import resolve_expert
+
+    with make(env, **kwargs) as probe:
+        obs_space, act_space = probe.observation_space, probe.action_space
+    return resolve_expert(policy, obs_space, act_space, seed=seed)
+
+
+def _eval_driving(
+    policy: str,
+    env: str,
+    episodes: int,
+    n_envs: int,
+    seed: int,
+    deterministic: bool,
+    plot: Path | None,
+    kwargs: dict[str, Any],
+    json_out: Path | None,
+    quiet: bool,
+) -> None:
+    """``apprentice eval --metrics driving``: seed 004's four metrics per episode and medians."""
+    from apprentice.eval.driving import drive, summarize_driving
+    from apprentice.eval.report import table
+
+    target = _policy_for(policy, env, seed, kwargs)
+    driven = drive(
+        target,
+        env,
+        episodes,
+        n_envs=n_envs,
+        seed=seed,
+        deterministic=deterministic,
+        progress=not quiet,
+        **kwargs,
+    )
+    rows = [
+        {"episode": i, "track": e.track_seed, **e.metrics.to_dict()} for i, e in enumerate(driven)
+    ]
+    median = summarize_driving([e.metrics for e in driven]).to_dict()
+    console.print(table([*rows, {"episode": "median", "track": "", **median}], title="driving"))
+    if plot is not None:
+        from apprentice.eval.plots import driven_paths
+
+        console.print(f"paths drawn in {driven_paths(driven, plot, title=policy)}")
+    _write_json({"policy": policy, "env": env, "median": median, "episodes": rows}, json_out)
+
+
+def _eval_highway(
+    policy: str,
+    env: str,
+    episodes: int,
+    n_envs: int,
+    seed: int,
+    deterministic: bool,
+    kwargs: dict[str, Any],
+    json_out: Path | None,
+    quiet: bool,
+) -> None:
+    """``apprentice eval --metrics highway``: collisions, speed and merge success over episodes."""
+    from apprentice.eval.highway import drive_highway, summarize_highway
+    from apprentice.eval.report import table
+
+    target = _policy_for(policy, env, seed, kwargs)
+    episodes_ = drive_highway(
+        target,
+        env,
+        episodes,
+        n_envs=n_envs,
+        seed=seed,
+        deterministic=deterministic,
+        progress=not quiet,
+        **kwargs,
+    )
+    summary = summarize_highway(episodes_).to_dict()
+    console.print(table([{"metric": k, "value": v} for k, v in summary.items()], title="highway"))
+    _write_json(
+        {
+            "policy": policy,
+            "env": env,
+            "summary": summary,
+            "episodes": [e.to_dict() for e in episodes_],
+        },
+        json_out,
+    )
+
+
+def _render(
+    policy: str, env: str, path: Path, seed: int, deterministic: bool, kwargs: dict[str, Any]
+) -> None:
+    """``--render``: one episode of the policy as a GIF."""
+    from apprentice.eval.driving import render_episode
+
+    target = _policy_for(policy, env, seed, kwargs)
+    render_episode(target, env, path, seed=seed, deterministic=deterministic, **kwargs)
+    console.print(f"episode rendered to {path}")
 
 
 @app.command("play")

@@ -89,10 +89,11 @@ def test_normalize_and_the_whole_pipeline():
     assert obs[:, :5].max() == pytest.approx(228 / 255)  # the grass, scaled
     binary = preprocess(Camera(), threshold=CAR_RACING_ROAD, stack=4)
     obs, _ = binary.reset(seed=0)
-    assert obs.shape == (4, 42, 42, 1) and set(np.unique(obs)) <= {0.0, 1.0}
-    assert binary.observation_space.shape == (4, 42, 42, 1)
+    assert obs.shape == (42, 42, 4) and set(np.unique(obs)) <= {0.0, 1.0}
+    assert binary.observation_space.shape == (42, 42, 4)  # frames as channels, oldest first
+    assert binary.observation_space.contains(obs)
     obs, *_ = binary.step(binary.action_space.sample())
-    assert not np.array_equal(obs[-1], obs[-2])  # the newest frame moved
+    assert not np.array_equal(obs[..., -1], obs[..., -2])  # the newest frame moved
     assert Normalize(HSVThreshold(Camera())).reset(seed=0)[0].max() == 1.0
 
 

@@ -106,3 +106,45 @@ def test_errors():
         driving_metrics(np.zeros((3, 2)), np.ones(3, bool), SQUARE, dt=0.0)
     with pytest.raises(UserError, match="no episodes"):
         summarize_driving([])
+
+
+# --- driving a real CarRacing track: drive(), the paths plot, the GIF -------------------------
+
+
+def test_drive_measures_each_episode_on_held_out_tracks_and_draws_them(tmp_path):
+    import gymnasium as gym
+
+    import apprentice  # noqa: F401  (registers the envs)
+    from apprentice.envs.driving import EVAL_TRACKS
+    from apprentice.eval.driving import drive, render_episode
+    from apprentice.eval.plots import driven_paths
+    from apprentice.experts import resolve_expert
+
+    env = gym.make("apprentice/LaneFollowing-v0")
+    expert = resolve_expert("scripted:pure-pursuit", env.observation_space, env.action_space)
+    episodes = drive(expert, "apprentice/LaneFollowing-v0", 2, seed=0, tracks="eval", seconds=2.0)
+    assert len(episodes) == 2
+    for ep in episodes:
+        assert EVAL_TRACKS[0] <= ep.track_seed < EVAL_TRACKS[0] + EVAL_TRACKS[1]
+        assert ep.path.shape == (101, 2)  # the start and 100 steps
+        assert ep.metrics.survival_time == pytest.approx(2.0)
+        assert ep.metrics.infractions == 0.0 and ep.metrics.distance > 5.0
+        assert ep.track.shape[1] == 2 and len(ep.track) > 100
+    assert episodes[0].track_seed != episodes[1].track_seed
+    again = drive(expert, "apprentice/LaneFollowing-v0", 2, seed=0, tracks="eval", seconds=2.0)
+    assert [e.metrics for e in again] == [e.metrics for e in episodes]  # same seed, same drive
+    png = driven_paths(episodes, tmp_path / "paths.png", title="expert")
+    assert png.stat().st_size > 10_000
+    gif = tmp_path / "episode.gif"
+    metrics = render_episode(
+        expert, "apprentice/LaneFollowing-v0", gif, seed=0, tracks="eval", seconds=0.5
+    )
+    from PIL import Image
+
+    with Image.open(gif) as image:
+        assert image.n_frames == 13 and image.size == (600, 400)  # every 2nd of 25 steps
+    assert metrics is not None and metrics.survival_time == pytest.approx(0.5)
+    with pytest.raises(UserError, match="GIF"):
+        render_episode(expert, "apprentice/LaneFollowing-v0", tmp_path / "x.mp4")
+    with pytest.raises(UserError, match="no episodes"):
+        driven_paths([], tmp_path / "none.png")

@@ -176,3 +176,13 @@ def test_named_architecture_checks_the_observation_space() -> None:
         named_architecture(vector, "small-cnn")
     with pytest.raises(UserError, match="not one of"):
         named_architecture(vector, "resnet")
+
+
+def test_binary_uint8_images_are_read_as_zero_and_one() -> None:
+    from apprentice.nn.torch_policy import ObservationEncoder
+
+    mask = spaces.Box(0, 1, (4, 4, 1), np.uint8)
+    frame = spaces.Box(0, 255, (4, 4, 1), np.uint8)
+    x = np.ones((1, 4, 4, 1), np.uint8)
+    assert ObservationEncoder(mask)(x, None).max().item() == 1.0
+    assert ObservationEncoder(frame)(x, None).max().item() == pytest.approx(1 / 255)

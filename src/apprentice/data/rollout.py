@@ -29,6 +29,13 @@ class SupportsAct(Protocol):
         ...
 
 
+def bind_to(policy: Any, env: VectorEnv | gym.Env[Any, Any]) -> None:
+    """Give a policy that reads the simulator (``bind(env)``, e.g. pure pursuit) the env it drives."""
+    bind = getattr(policy, "bind", None)
+    if callable(bind):
+        bind(env)
+
+
 def _autoreset_mode(env: VectorEnv) -> AutoresetMode:
     mode = env.metadata.get("autoreset_mode", AutoresetMode.NEXT_STEP)
     if isinstance(mode, str):
@@ -150,7 +157,8 @@ def collect(
 
     Args:
         policy: maps a batch of observations to a batch of actions (``act(obs, deterministic=)``).
-            If it has a ``seed`` method it is called with ``seed`` (when sampling).
+            If it has a ``seed`` method it is called with ``seed`` (when sampling); if it has a
+            ``bind`` method (it reads the simulator), it is called with the vector env.
         env: a vector env, or a single env (wrapped in a one-copy :class:`SyncVectorEnv`).
             The env is reset here and not closed.
         n_episodes: collect exactly this many episodes. Copy ``i`` of an ``N``-copy vector env
@@ -186,6 +194,7 @@ def collect(
         )
     mode = _autoreset_mode(venv)
     num = venv.num_envs
+    bind_to(policy, venv)
     for what, space in (
         ("observation", venv.single_observation_space),
         ("action", venv.single_action_space),

@@ -9,10 +9,14 @@ works after ``import apprentice`` (or as ``gymnasium.make("apprentice.envs:appre
   (:mod:`apprentice.envs.sensor_car`).
 - ``apprentice/GridWorld-v0`` and ``apprentice/ObjectWorld-v0``: grid worlds with known
   dynamics, exposing a :class:`~apprentice.envs.tabular.TabularMDP` (:mod:`apprentice.envs.tabular`).
+- ``apprentice/LaneFollowing-v0`` and ``apprentice/LaneFollowingBinary-v0``: seed 004's lane
+  following from RGB and from road-thresholded camera images, on Gymnasium's CarRacing-v3
+  (:func:`apprentice.envs.driving.lane_following`; needs the ``box2d`` extra).
 """
 
 from __future__ import annotations
 
+import contextlib
 import difflib
 from typing import Any
 
@@ -41,6 +45,15 @@ for _name in ("GridWorld", "ObjectWorld"):
             entry_point=f"apprentice.envs.tabular:{_name}Env",
         )
 
+for _name, _kwargs in (("LaneFollowing", {}), ("LaneFollowingBinary", {"threshold": True})):
+    if f"apprentice/{_name}-v0" not in gym.registry:
+        gym.register(
+            id=f"apprentice/{_name}-v0",
+            entry_point="apprentice.envs.driving:lane_following",
+            kwargs=_kwargs,
+            disable_env_checker=True,  # CarRacing-v3 inside is checked by its own gym.make
+        )
+
 
 def _unknown(env_id: str, exc: Exception) -> UserError:
     if isinstance(exc, ImportError | gym.error.DependencyNotInstalled):
@@ -50,8 +63,19 @@ def _unknown(env_id: str, exc: Exception) -> UserError:
     return UserError(f"unknown environment {env_id!r} ({exc}){hint}")
 
 
+def _register_optional(env_id: str) -> None:
+    """Import highway-env (the ``highway`` extra), if installed, for an unregistered id.
+
+    Importing it registers ``merge-v0``, ``highway-fast-v0`` and its other ids.
+    """
+    if env_id not in gym.registry:
+        with contextlib.suppress(ImportError):
+            import highway_env  # noqa: F401
+
+
 def make(env_id: str, **kwargs: Any) -> gym.Env[Any, Any]:
     """``gymnasium.make`` with a one-line error (and suggestions) for an unknown id."""
+    _register_optional(env_id)
     try:
         return gym.make(env_id, **kwargs)
     except (gym.error.Error, ImportError) as exc:
@@ -66,6 +90,7 @@ def make_vec(env_id: str, n_envs: int = 8, **kwargs: Any) -> VectorEnv:
     """
     if n_envs < 1:
         raise UserError(f"n_envs must be at least 1, got {n_envs}")
+    _register_optional(env_id)
     try:
         return gym.make_vec(env_id, num_envs=n_envs, **kwargs)
     except (gym.error.Error, ImportError) as exc:

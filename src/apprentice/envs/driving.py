@@ -173,8 +173,39 @@ def preprocess(
     if stack < 1:
         raise UserError(f"preprocess: stack must be at least 1, got {stack}")
     if stack > 1:
-        env = gym.wrappers.FrameStackObservation(env, stack)
+        env = StackChannels(gym.wrappers.FrameStackObservation(env, stack))
     return env
+
+
+class StackChannels(gym.ObservationWrapper[np.ndarray, Any, np.ndarray]):
+    """``(k, H, W, C)`` frame stacks as one ``(H, W, k * C)`` image, oldest frame first.
+
+    Gymnasium's :class:`~gymnasium.wrappers.FrameStackObservation` stacks on a new first axis;
+    the CNNs read one image whose channels are the frames'.
+    """
+
+    def __init__(self, env: gym.Env[Any, Any]):
+        super().__init__(env)
+        space = env.observation_space
+        if not (isinstance(space, spaces.Box) and len(space.shape) == 4):
+            raise UserError(f"StackChannels takes stacks of images (k, H, W, C), got {space}")
+        k, h, w, c = space.shape
+        merge = self._merge
+        self.observation_space = spaces.Box(
+            merge(space.low),
+            merge(space.high),
+            (h, w, k * c),
+            space.dtype,
+        )
+
+    @staticmethod
+    def _merge(stack: np.ndarray) -> np.ndarray:
+        k, h, w, c = stack.shape
+        return np.ascontiguousarray(np.moveaxis(stack, 0, 2).reshape(h, w, k * c))
+
+    def observation(self, observation: np.ndarray) -> np.ndarray:
+        """The stack as one image."""
+        return self._merge(np.asarray(observation))
 
 
 # --- track geometry, controls and the expert -----------------------------------------------------
@@ -325,8 +356,150 @@ class PurePursuit:
         return np.array([throttle, steering], dtype=np.float32)
 
     def act_in(self, env: gym.Env[Any, Any]) -> np.ndarray:
-        """The action for ``env``'s current state (a ``ThrottleSteering`` action)."""
-        return self.control(car_state(env), centerline(env))
+        """The action for ``env``'s current state, in ``env``'s own action space.
+
+        A :class:`ThrottleSteering` env gets ``(throttle, steering)``; CarRacing's own
+        ``(steer, gas, brake)`` gets ``(steering, throttle, 0)``.
+        """
+        throttle, steering = self.control(car_state(env), centerline(env))
+        shape = env.action_space.shape
+        if shape == (2,):
+            return np.array([throttle, steering], dtype=np.float32)
+        if shape == (3,):
+            return np.array([steering, throttle, 0.0], dtype=np.float32)
+        raise UserError(
+            f"pure pursuit drives CarRacing's (steer, gas, brake) or ThrottleSteering's "
+            f"(throttle, steering), not {env.action_space}"
+        )
+
+
+TRAIN_TRACKS = (0, 1_000_000)
+"""``(first, count)`` of the track seeds demonstrations and training draw from."""
+EVAL_TRACKS = (1_000_000, 1_000_000)
+"""``(first, count)`` of the held-out track seeds evaluation draws from (disjoint from training)."""
+TRACK_POOLS = {"train": TRAIN_TRACKS, "eval": EVAL_TRACKS}
+
+
+class TrackSeeds(gym.Wrapper[Any, Any, Any, Any]):
+    """Every episode on a track ("map") drawn from the seeds ``first .. first + count - 1``.
+
+    CarRacing builds its track (and, with ``domain_randomize``, its colours) from the seed its
+    reset is given. This wrapper's own generator, seeded by the seed its reset is given (once,
+    as Gymnasium seeds), draws each episode's track seed, so a seeded run sees the same tracks
+    and the pools of :data:`TRAIN_TRACKS` and :data:`EVAL_TRACKS` never share one.
+    """
+
+    def __init__(self, env: gym.Env[Any, Any], first: int, count: int):
+        super().__init__(env)
+        if first < 0 or count < 1:
+            raise UserError(f"TrackSeeds: need first >= 0 and count >= 1, got {first}, {count}")
+        self.first, self.count = int(first), int(count)
+        self._rng: np.random.Generator | None = None
+        self.track: int | None = None
+        """The seed of the current episode's track."""
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[Any, dict[str, Any]]:
+        """Reset onto the next drawn track; ``info["track"]`` is its seed."""
+        if seed is not None or self._rng is None:
+            self._rng = np.random.default_rng(seed)
+        self.track = self.first + int(self._rng.integers(self.count))
+        obs, info = self.env.reset(seed=self.track, options=options)
+        return obs, {**info, "track": self.track}
+
+
+class OffRoadEnd(gym.Wrapper[Any, Any, Any, Any]):
+    """Terminate the episode once the car has been off the road for ``seconds`` on end.
+
+    CarRacing itself only ends an episode when the car leaves the playfield; Duckietown, whose
+    metrics seed 004 reports, ends it when the car leaves the road, which is what makes survival
+    time a measure. ``info["off_road"]`` says whether no wheel touches the road.
+    """
+
+    def __init__(self, env: gym.Env[Any, Any], seconds: float = 1.0):
+        super().__init__(env)
+        if not seconds > 0:
+            raise UserError(f"OffRoadEnd: seconds must be positive, got {seconds}")
+        fps = float(env.metadata.get("render_fps", 50))
+        self.limit = max(1, round(seconds * fps))
+        self._off = 0
+
+    def reset(self, **kwargs: Any) -> tuple[Any, dict[str, Any]]:
+        """Reset the off-road count."""
+        self._off = 0
+        return self.env.reset(**kwargs)
+
+    def step(self, action: Any) -> tuple[Any, Any, bool, bool, dict[str, Any]]:
+        """Step; terminate after ``limit`` consecutive steps off the road."""
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        off = not car_state(self.env).on_road
+        self._off = self._off + 1 if off else 0
+        return (
+            obs,
+            reward,
+            terminated or self._off >= self.limit,
+            truncated,
+            {**info, "off_road": off},
+        )
+
+
+def lane_following(
+    *,
+    threshold: bool = False,
+    size: tuple[int, int] = (42, 42),
+    stack: int = 1,
+    tracks: str = "train",
+    domain_randomize: bool | None = None,
+    normalize: bool = False,
+    seconds: float = 15.0,
+    off_road_seconds: float = 1.0,
+    render_mode: str | None = None,
+) -> gym.Env[Any, Any]:
+    """``apprentice/LaneFollowing-v0``: seed 004's task on CarRacing-v3, camera to controls.
+
+    CarRacing-v3 at 50 FPS on tracks drawn by :class:`TrackSeeds` from the ``tracks`` pool
+    (``train`` or the held-out ``eval``), with :class:`ThrottleSteering` controls and
+    :func:`preprocess`'s pipeline: the dashboard cropped, resized to ``size``, the road
+    thresholded to a binary image if ``threshold``, ``stack`` frames as channels. Episodes last
+    ``seconds`` (seed 004's evaluation episodes: 15 s) and end early once the car has been off
+    the road for ``off_road_seconds`` (:class:`OffRoadEnd`), as Duckietown's end when it leaves
+    the road.
+
+    ``domain_randomize`` (CarRacing's random road, grass and background colours at every reset)
+    defaults to on for RGB images on training tracks and off otherwise: a fixed threshold cannot
+    find a road of random colour, and the held-out tracks are driven in the standard colours.
+    Observations stay ``uint8`` (the networks scale them to [0, 1], and datasets stay four times
+    smaller) unless ``normalize``.
+    """
+    if tracks not in TRACK_POOLS:
+        raise UserError(
+            f"lane_following: tracks must be one of {sorted(TRACK_POOLS)}, got {tracks!r}"
+        )
+    if domain_randomize is None:
+        domain_randomize = tracks == "train" and not threshold
+    if domain_randomize and threshold:
+        raise UserError(
+            "lane_following: a fixed HSV threshold cannot find a road of random colour; "
+            "give threshold=False or domain_randomize=False"
+        )
+    if not seconds > 0:
+        raise UserError(f"lane_following: seconds must be positive, got {seconds}")
+    env = gym.make(
+        "CarRacing-v3",
+        domain_randomize=domain_randomize,
+        render_mode=render_mode,
+        max_episode_steps=max(1, round(seconds * 50)),
+    )
+    env = OffRoadEnd(TrackSeeds(env, *TRACK_POOLS[tracks]), off_road_seconds)
+    env = ThrottleSteering(env)
+    return preprocess(
+        env,
+        size=tuple(size),  # type: ignore[arg-type]
+        threshold=CAR_RACING_ROAD if threshold else None,
+        normalize=normalize,
+        stack=stack,
+    )
 
 
 def _angle(a: np.ndarray, b: np.ndarray) -> float:

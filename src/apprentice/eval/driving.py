@@ -30,7 +30,17 @@ import numpy as np
 from apprentice.envs.driving import car_state, centerline, lap_length, project
 from apprentice.errors import UserError
 
-__all__ = ["DrivingMetrics", "driving_metrics", "lap_length", "project", "summarize_driving"]
+__all__ = [
+    "DrivenEpisode",
+    "DrivingMetrics",
+    "DrivingRecorder",
+    "drive",
+    "driving_metrics",
+    "lap_length",
+    "project",
+    "render_episode",
+    "summarize_driving",
+]
 
 
 @dataclass(frozen=True)
@@ -104,11 +114,25 @@ def summarize_driving(episodes: Sequence[DrivingMetrics]) -> DrivingMetrics:
     )
 
 
+@dataclass(frozen=True)
+class DrivenEpisode:
+    """One evaluation episode: its metrics, the path driven and the track it was driven on."""
+
+    metrics: DrivingMetrics
+    path: np.ndarray
+    """Positions ``(T + 1, 2)``."""
+    track: np.ndarray
+    """The centre line ``(N, 2)``."""
+    track_seed: int | None
+    """The seed the track was built from, when the env says (``info["track"]``)."""
+
+
 class DrivingRecorder(gym.Wrapper[Any, Any, Any, Any]):
     """Records a CarRacing car's positions and road contact, and reports the episode's metrics.
 
-    The last step's ``info["driving"]`` holds its :class:`DrivingMetrics` as a dict, and
-    :attr:`last` the metrics themselves.
+    The last step's ``info["driving"]`` holds its :class:`DrivingMetrics` as a dict and
+    ``info["driven"]`` the :class:`DrivenEpisode` (with the path and the track); :attr:`last`
+    holds the metrics themselves.
     """
 
     def __init__(self, env: gym.Env[Any, Any]):
@@ -117,12 +141,14 @@ class DrivingRecorder(gym.Wrapper[Any, Any, Any, Any]):
         self._on_road: list[bool] = []
         self._line = np.zeros((0, 2))
         self.dt = 1.0 / float(env.metadata.get("render_fps", 50))
+        self._track_seed: int | None = None
         self.last: DrivingMetrics | None = None
         """The metrics of the last finished episode."""
 
     def reset(self, **kwargs: Any) -> tuple[Any, dict[str, Any]]:
         """Reset and start recording at the start position."""
         obs, info = self.env.reset(**kwargs)
+        self._track_seed = info.get("track")
         self._line = centerline(self.env)
         state = car_state(self.env)
         self._positions, self._on_road = [state.position], [state.on_road]
@@ -138,5 +164,98 @@ class DrivingRecorder(gym.Wrapper[Any, Any, Any, Any]):
             self.last = driving_metrics(
                 np.array(self._positions), np.array(self._on_road), self._line, dt=self.dt
             )
-            info = {**info, "driving": self.last.to_dict()}
+            episode = DrivenEpisode(
+                self.last, np.array(self._positions), self._line, self._track_seed
+            )
+            info = {**info, "driving": self.last.to_dict(), "driven": episode}
         return obs, reward, terminated, truncated, info
+
+
+def drive(
+    policy: Any,
+    env_id: str,
+    episodes: int = 5,
+    *,
+    n_envs: int = 5,
+    seed: int = 0,
+    deterministic: bool = True,
+    progress: bool = False,
+    **env_kwargs: Any,
+) -> list[DrivenEpisode]:
+    """Drive ``episodes`` episodes of ``policy`` in ``env_id`` and measure each.
+
+    ``env_kwargs`` go to ``gymnasium.make`` (``tracks="eval"`` drives
+    ``apprentice/LaneFollowing-v0``'s held-out tracks). Seed 004's figures are
+    ``summarize_driving([e.metrics for e in drive(...)])`` over 5 episodes.
+    """
+    from apprentice.eval.evaluate import recorded
+
+    return recorded(
+        policy,
+        env_id,
+        episodes,
+        recorder=DrivingRecorder,
+        key="driven",
+        n_envs=n_envs,
+        seed=seed,
+        deterministic=deterministic,
+        progress=progress,
+        **env_kwargs,
+    )
+
+
+def render_episode(
+    policy: Any,
+    env_id: str,
+    path: str | Any,
+    *,
+    seed: int = 0,
+    max_steps: int = 1000,
+    every: int = 2,
+    deterministic: bool = True,
+    **env_kwargs: Any,
+) -> DrivingMetrics | None:
+    """Write one episode of ``policy`` as an animated GIF (every ``every``-th frame, Pillow).
+
+    Returns the episode's driving metrics when the env is a CarRacing one, else None.
+    """
+    from pathlib import Path
+
+    from PIL import Image
+
+    from apprentice.data.rollout import bind_to
+    from apprentice.envs import make
+
+    target = Path(path)
+    if target.suffix.lower() != ".gif":
+        raise UserError(f"{target}: the rendering is written as a GIF; give a path ending in .gif")
+    env = make(env_id, render_mode="rgb_array", **env_kwargs)
+    driving = _is_car_racing(env)
+    if driving:
+        env = DrivingRecorder(env)
+    try:
+        bind_to(policy, env)
+        if hasattr(policy, "seed"):
+            policy.seed(seed)
+        obs, _ = env.reset(seed=seed)
+        frames = []
+        for t in range(max_steps):
+            if t % every == 0:
+                frames.append(Image.fromarray(np.asarray(env.render())))
+            action = np.asarray(policy.act(np.asarray(obs)[None], deterministic=deterministic))[0]
+            obs, _, terminated, truncated, _ = env.step(action)
+            if terminated or truncated:
+                break
+        last = env.last if isinstance(env, DrivingRecorder) else None
+    finally:
+        env.close()
+    target.parent.mkdir(parents=True, exist_ok=True)
+    fps = float(env.metadata.get("render_fps", 50)) / every
+    frames[0].save(
+        target, save_all=True, append_images=frames[1:], duration=int(1000 / fps), loop=0
+    )
+    return last
+
+
+def _is_car_racing(env: gym.Env[Any, Any]) -> bool:
+    return callable(getattr(env.unwrapped, "_create_track", None))  # CarRacing, before a reset too

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import asdict, dataclass
 from typing import Any
 
@@ -138,6 +138,52 @@ def evaluate(
         progress=progress,
     )
     return summarize(trajectories, references)
+
+
+def recorded(
+    policy: SupportsAct,
+    env_id: str,
+    episodes: int,
+    *,
+    recorder: Callable[[gym.Env[Any, Any]], gym.Env[Any, Any]],
+    key: str,
+    n_envs: int = 4,
+    seed: int = 0,
+    deterministic: bool = True,
+    progress: bool = False,
+    **env_kwargs: Any,
+) -> list[Any]:
+    """``info[key]`` of the last step of each of ``episodes`` episodes of ``policy``.
+
+    Every copy of ``env_id`` (``n_envs``, at most ``episodes``, in a
+    :class:`~gymnasium.vector.SyncVectorEnv`, so that a simulator expert can drive them) is
+    wrapped in ``recorder``, which puts the episode's record there; ``env_kwargs`` go to
+    ``gymnasium.make``. Episodes are seeded as :func:`apprentice.data.collect` seeds them.
+    """
+    from apprentice.envs import make_vec
+
+    if episodes < 1:
+        raise UserError(f"evaluate: episodes must be at least 1, got {episodes}")
+    venv = make_vec(
+        env_id,
+        min(n_envs, episodes),
+        vectorization_mode="sync",
+        wrappers=[recorder],
+        **env_kwargs,
+    )
+    try:
+        trajs = collect(
+            policy,
+            venv,
+            n_episodes=episodes,
+            seed=seed,
+            deterministic=deterministic,
+            record_infos=True,
+            progress=progress,
+        )
+    finally:
+        venv.close()
+    return [(traj.infos or ({},))[-1][key] for traj in trajs]
 
 
 def measure_references(

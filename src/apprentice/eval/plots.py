@@ -1,7 +1,7 @@
-"""Figures of IRL runs, written as PNG: grid maps and learning curves.
+"""Figures, written as PNG: IRL grid maps and learning curves, driven paths over tracks.
 
 Grid maps are seed 002's reward and value maps, with the policy as arrows; curves show the EVD,
-the margin ``t^(i)`` or the fitness per iteration.
+the margin ``t^(i)`` or the fitness per iteration; driven paths are seed 004's Figure 28.
 
 Matplotlib runs on its file-only ``Agg`` backend here, so no display is needed.
 """
@@ -108,6 +108,35 @@ def curve(
     ax.grid(alpha=0.3)
     if title:
         ax.set_title(title)
+    fig.tight_layout()
+    return _save(fig, plt, path)
+
+
+def driven_paths(episodes: Sequence[Any], path: str | os.PathLike[str], *, title: str = "") -> Path:
+    """Seed 004's Figure 28: each episode's path drawn over its track, one panel per episode.
+
+    ``episodes`` are :class:`~apprentice.eval.driving.DrivenEpisode` (``path``, ``track``,
+    ``metrics``); the road is grey (its centre line dashed), the path blue from the green dot to the red cross.
+    """
+    if not episodes:
+        raise UserError("driven_paths: no episodes to draw")
+    plt = _pyplot()
+    n = len(episodes)
+    fig, axes = plt.subplots(1, n, figsize=(3.2 * n, 3.4), squeeze=False)
+    for ax, ep in zip(axes[0], episodes, strict=True):
+        line = np.vstack([ep.track, ep.track[:1]])
+        ax.plot(line[:, 0], line[:, 1], color="0.75", linewidth=6, solid_capstyle="round")
+        ax.plot(line[:, 0], line[:, 1], color="0.45", linewidth=0.6, linestyle="--")
+        ax.plot(ep.path[:, 0], ep.path[:, 1], color="tab:blue", linewidth=1.0)
+        ax.plot(*ep.path[0], marker="o", color="tab:green", markersize=4)
+        ax.plot(*ep.path[-1], marker="x", color="tab:red", markersize=5)
+        m = ep.metrics
+        ax.set_title(f"{m.distance:.0f} travelled, {m.infractions:.1f} s off road", fontsize=8)
+        ax.set_aspect("equal")
+        ax.set_xticks([])
+        ax.set_yticks([])
+    if title:
+        fig.suptitle(title, fontsize=10)
     fig.tight_layout()
     return _save(fig, plt, path)
 

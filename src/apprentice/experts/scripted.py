@@ -6,7 +6,12 @@ driver of ``apprentice/SensorCar-v0``; ``pursuit-evader`` is
 default game (for other rules, build ``evader(config)`` in Python).
 
 Each is a batched NumPy function of the observation. ``scripted:NAME`` on the command line, or
-:func:`scripted_expert` in Python, gives one as a :class:`~apprentice.nn.Policy`. Returns measured
+:func:`scripted_expert` in Python, gives one as a :class:`~apprentice.nn.Policy`.
+
+Some experts read the simulator rather than the observation (:data:`SIMULATOR`): ``pure-pursuit``
+steers CarRacing-v3 (and ``apprentice/LaneFollowing-v0``, whatever its camera preprocessing) by
+the track's geometry. Such a :class:`SimulatorExpert` is bound to the env copies it drives
+(``collect``, ``evaluate``, DAgger and SMILe do it) and answers for all of them at once. Returns measured
 with ``apprentice eval scripted:NAME ENV --episodes 100 --seed 0`` are in the README.
 """
 
@@ -19,11 +24,13 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from apprentice.envs.driving import PurePursuit
+from apprentice.envs.highway import idm_mobil
 from apprentice.envs.pursuit import PursuitConfig, evader
 from apprentice.envs.sensor_car import avoid
 from apprentice.envs.tabular import GridWorldConfig, ObjectWorldConfig
 from apprentice.errors import UserError
-from apprentice.nn.policy import FunctionPolicy, register_kind
+from apprentice.nn.policy import FunctionPolicy, Policy, register_kind
 
 
 def cartpole(obs: np.ndarray) -> np.ndarray:
@@ -77,7 +84,8 @@ class Planner:
 class Scripted:
     """A registered controller and the environment it is written for."""
 
-    fn: Callable[[np.ndarray], np.ndarray]
+    fn: Callable[[Any], np.ndarray]
+    """The controller: of an observation batch (SCRIPTED) or of an env (SIMULATOR)."""
     env_id: str
 
 
@@ -107,18 +115,86 @@ class ScriptedPolicy(FunctionPolicy):
         return {"name": self.name}
 
 
+SIMULATOR: Mapping[str, Scripted] = {
+    "pure-pursuit": Scripted(PurePursuit().act_in, "apprentice/LaneFollowing-v0"),
+    "idm-mobil": Scripted(idm_mobil, "merge-v0"),
+}
+"""Controllers of an env copy's simulator state, ``fn(env) -> action``, by name."""
+
+
+class SimulatorExpert(Policy):
+    """A controller that reads each env copy's simulator, not the observation it is given.
+
+    :meth:`bind` gives it the copies of the vector env being stepped (``collect`` and the
+    interactive learners call it); :meth:`act` then returns one action per copy, in copy
+    order, for the whole batch. It saves, like :class:`ScriptedPolicy`, as its name.
+    """
+
+    kind = "scripted"
+    reads_env = True
+
+    def __init__(self, name: str, observation_space: gym.Space[Any], action_space: gym.Space[Any]):
+        super().__init__(observation_space, action_space)
+        self.name = name
+        self._control = SIMULATOR[name].fn
+        self._envs: list[gym.Env[Any, Any]] | None = None
+
+    def bind(self, env: Any) -> None:
+        """Drive the copies of ``env``: a :class:`~gymnasium.vector.SyncVectorEnv` or one env."""
+        from gymnasium.vector import SyncVectorEnv
+
+        if isinstance(env, SyncVectorEnv):
+            self._envs = list(env.envs)
+        elif isinstance(env, gym.Env):
+            self._envs = [env]
+        else:
+            raise UserError(
+                f"scripted:{self.name} reads each env copy's simulator, so it needs a "
+                f"SyncVectorEnv (or one env), not {type(env).__name__}"
+            )
+
+    def act(self, obs: np.ndarray, *, deterministic: bool = False) -> np.ndarray:
+        """The controller's action in each bound copy (``obs`` only gives the batch size)."""
+        if self._envs is None:
+            raise UserError(
+                f"scripted:{self.name} reads the simulator: bind it to the env it drives "
+                "(SimulatorExpert.bind), as collect, evaluate and DAgger do"
+            )
+        if len(obs) != len(self._envs):
+            raise UserError(
+                f"scripted:{self.name} answers for all {len(self._envs)} env copies at once, "
+                f"got a batch of {len(obs)}"
+            )
+        return np.stack([np.asarray(self._control(e)) for e in self._envs])
+
+    def config(self) -> dict[str, Any]:
+        """The controller's name."""
+        return {"name": self.name}
+
+
 def scripted_expert(
     name: str,
     observation_space: gym.Space[Any] | None = None,
     action_space: gym.Space[Any] | None = None,
-) -> ScriptedPolicy:
+) -> ScriptedPolicy | SimulatorExpert:
     """The controller registered as ``name``, checked against the given spaces.
 
-    Without spaces, those of the controller's own environment are used.
+    Without spaces, those of the controller's own environment are used. A simulator
+    controller (:data:`SIMULATOR`) takes any observations; its env is checked when it drives.
     """
+    if name in SIMULATOR:
+        if observation_space is None or action_space is None:
+            from apprentice.envs import make  # makes highway-env's ids known too
+
+            env = make(SIMULATOR[name].env_id)
+            observation_space = observation_space or env.observation_space
+            action_space = action_space or env.action_space
+            env.close()
+        return SimulatorExpert(name, observation_space, action_space)
     if name not in SCRIPTED:
         raise UserError(
-            f"scripted:{name}: no such controller; known: {', '.join(sorted(SCRIPTED))}"
+            f"scripted:{name}: no such controller; known: "
+            f"{', '.join(sorted([*SCRIPTED, *SIMULATOR]))}"
         )
     entry = SCRIPTED[name]
     env = gym.make(entry.env_id)

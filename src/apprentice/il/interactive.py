@@ -34,6 +34,7 @@ from gymnasium.vector import VectorEnv
 
 from apprentice._fs import write_atomic
 from apprentice.data.dataset import Dataset, load_dataset, save_dataset
+from apprentice.data.rollout import bind_to
 from apprentice.data.types import Trajectory
 from apprentice.errors import DataError, UserError
 from apprentice.il.bc import BCReport, fit_threads
@@ -79,11 +80,17 @@ def labeled_rollout(
         if hasattr(who, "seed"):
             who.seed(seed)
 
+    whole_batch = getattr(expert, "reads_env", False)  # it answers for all copies at once
+    for who in (policy, expert):
+        bind_to(who, env)
+
     def act(obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         own = np.asarray(policy.act(obs))
         asked = collector.acting_valid  # a reset step's state is never stored: do not ask
         labels = own.copy()
-        if asked.any():
+        if whole_batch:
+            labels[asked] = np.asarray(expert.act(obs, deterministic=True))[asked]
+        elif asked.any():
             labels[asked] = np.asarray(expert.act(obs[asked], deterministic=True))
         if beta <= 0.0:
             return labels, own

@@ -42,6 +42,37 @@ RUN_ENTRIES = {
 ADVERSARIAL = ("gail", "airl", "gcl")
 """Algorithms with an RL learner in the loop (``--steps``, ``--set learner.FIELD=V``)."""
 ADVERSARIAL_STEPS = 300_000
+
+_IMAGE_BC = ("learning_rate=1e-3", "batch_size=64", "epochs=15", "patience=3")
+PRESETS: dict[str, dict[str, tuple[str, ...]]] = {
+    "lane-following": {
+        "bc": _IMAGE_BC,
+        "dagger": (
+            "rounds=3",
+            "steps_per_round=4000",
+            "n_envs=4",
+            *(f"bc.{item}" for item in _IMAGE_BC),
+        ),
+        "gail": (
+            *(f"bc.{item}" for item in _IMAGE_BC),
+            "replay_size=8192",
+            "disc_batch_size=128",
+            "normalize_obs=false",
+            "learner.n_envs=4",
+            "learner.n_steps=256",
+            "learner.learning_rate=1e-4",
+            "learner.ent_coef=0",
+        ),
+    },
+}
+"""``--preset`` settings, per algorithm, applied before the run's own ``--set`` items.
+
+``lane-following`` is ``benchmarks/lane_following.py``'s: BC on ~10k camera frames (seed 004's
+recipe with a larger step: 1e-3, batch 64, 15 epochs, patience 3), DAgger's rounds, and GAIL
+warm-started by that BC with a replay buffer and a gentle PPO generator on 4 CarRacing copies.
+It leaves the network to ``auto`` (the Nature CNN), which drove RGB images best there; seed
+004's ``small-cnn`` drove the thresholded ones as well (``--set network=small-cnn``).
+"""
 """Generator env steps of a gail, airl or gcl run when ``--steps`` is not given."""
 
 
@@ -81,6 +112,7 @@ def train_imitation(
     overwrite: bool = False,
     eval_episodes: int | None = None,
     steps: int | None = None,
+    preset: str | None = None,
     progress: bool = True,
 ) -> dict[str, Any]:
     """Train ``algo`` on ``demos`` in ``env_id`` into ``out``; return what ``train.json`` holds.
@@ -91,7 +123,8 @@ def train_imitation(
     :data:`ADVERSARIAL_STEPS`); ``overrides`` ``learner.FIELD=V`` set their generator's config. With ``resume``, an interrupted
     dagger or smile run in ``out`` continues after its last finished round, with the arguments
     saved in ``out/args.json`` (arguments given again must be the same). ``eval_episodes``
-    defaults to 20 (on resume, to the run's own). Every check runs before anything in ``out``
+    defaults to 20 (on resume, to the run's own). ``preset`` names :data:`PRESETS` settings,
+    which ``overrides`` can change. Every check runs before anything in ``out``
     is written or removed, so a mistake never costs a saved run.
     """
     from apprentice.data import load_dataset
@@ -113,6 +146,7 @@ def train_imitation(
         "demos": _absolute(demos),
         "expert": expert,
         "set": list(overrides),
+        "preset": preset,
         "seed": seed,
         "eval_episodes": eval_episodes,
         "steps": steps,
@@ -124,18 +158,27 @@ def train_imitation(
         raise UserError(
             "give the environment id, e.g. `apprentice train bc CartPole-v1 --demos ...`"
         )
-    own = [i for i in args["set"] if not i.strip().startswith("learner.")]
+    items = list(args["set"])  # the preset's settings first, so that --set changes them
+    if args.get("preset") is not None:
+        chosen = PRESETS.get(args["preset"])
+        if chosen is None or algo not in chosen:
+            known = [f"{name} ({', '.join(v)})" for name, v in PRESETS.items()]
+            raise UserError(
+                f"--preset {args['preset']!r}: none for {algo}; presets: {'; '.join(known)}"
+            )
+        items = [*chosen[algo], *items]
+    own = [i for i in items if not i.strip().startswith("learner.")]
     try:
         config = cls(**parse_overrides(cls, own))
     except TypeError as exc:
         raise UserError(f"--set: {exc}") from exc
-    if not adversarial and len(own) < len(args["set"]):
+    if not adversarial and len(own) < len(items):
         raise UserError(f"--set learner.*: {algo} has no RL learner; it is for gail, airl and gcl")
     dataset = load_dataset(args["demos"])
     learner = None
     if adversarial:
         obs_space = dataset.metadata.observation_space
-        learner = _generator(config, args["set"], int(args["seed"]), obs_space)
+        learner = _generator(config, items, int(args["seed"]), obs_space)
     expert_spec = args["expert"] or (dataset.metadata.expert if algo != "bc" else None)
     if algo in ("dagger", "smile") and not expert_spec:
         raise UserError(

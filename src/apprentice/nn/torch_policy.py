@@ -57,7 +57,11 @@ class ObservationEncoder:
     def __init__(self, space: gym.Space[Any]) -> None:
         self.space = space
         self.layout = image_layout(space)
-        self.scale = 1.0 / 255.0 if self.layout is not None and space.dtype == np.uint8 else None
+        # uint8 images are scaled to [0, 1] by their space's top value: 255 for camera frames,
+        # 1 for binary masks
+        self.scale = None
+        if self.layout is not None and space.dtype == np.uint8:
+            self.scale = 1.0 / max(1.0, float(np.max(space.high)))  # type: ignore[attr-defined]
 
     def __call__(
         self, obs: np.ndarray | torch.Tensor, stats: tuple[torch.Tensor, torch.Tensor] | None
