@@ -812,23 +812,28 @@ def test_lane_following_collect_eval_driving_plot_and_render(tmp_path: Path) -> 
     assert (tmp_path / "p.png").stat().st_size > 0 and (tmp_path / "r.gif").stat().st_size > 0
 
 
-def test_highway_merge_collect_and_eval_metrics(tmp_path: Path) -> None:
-    proc = ok(
+def collect_merge(tmp_path: Path, *extra: str) -> subprocess.CompletedProcess[str]:
+    """Two idm-mobil episodes of merge-v0 into ``tmp_path/d``."""
+    return ok(
         run_cli(
-            "demos",
-            "collect",
-            "merge-v0",
-            "--expert",
-            "scripted:idm-mobil",
-            "--out",
-            tmp_path / "d",
-            "--episodes",
-            "2",
-            "--envs",
-            "2",
+            *("demos", "collect", "merge-v0", "--expert", "scripted:idm-mobil"),
+            *("--out", tmp_path / "d", "--episodes", "2", "--envs", "2", *extra),
             cwd=tmp_path,
         )
     )
+
+
+def train_feature_maxent(tmp_path: Path, *extra: str) -> subprocess.CompletedProcess[str]:
+    """``train feature-maxent`` on ``tmp_path/d`` into ``tmp_path/irl``."""
+    return run_cli(
+        *("train", "feature-maxent", "merge-v0", "--demos", tmp_path / "d"),
+        *("--out", tmp_path / "irl", "--eval-episodes", "2", *extra),
+        cwd=tmp_path,
+    )
+
+
+def test_highway_merge_collect_and_eval_metrics(tmp_path: Path) -> None:
+    proc = collect_merge(tmp_path)
     assert "saved 2 episodes" in proc.stdout
     ok(
         run_cli(
@@ -847,3 +852,39 @@ def test_highway_merge_collect_and_eval_metrics(tmp_path: Path) -> None:
     data = read_json(tmp_path / "h.json")
     assert data["summary"]["collision_rate"] == 0.0 and data["summary"]["merge_rate"] == 1.0
     assert len(data["episodes"]) == 3
+    # feature MaxEnt IRL needs the features recorded with the demonstrations
+    line = assert_user_error(train_feature_maxent(tmp_path))
+    assert "info['features']" in line and "--features" in line
+
+
+def test_highway_feature_maxent_from_collect_to_a_retrained_expert(tmp_path: Path) -> None:
+    """Tiny sizes: the CLI path of feature MaxEnt IRL, its saved reward and RL on that reward."""
+    collect_merge(tmp_path, "--features", "driving", "--deterministic")
+    sizes = ["iterations=2", "rl_steps=64", "mc_episodes=1", "n_envs=2"]
+    ok(train_feature_maxent(tmp_path, *(a for item in sizes for a in ("--set", item))))
+    record = read_json(tmp_path / "irl" / "train.json")
+    assert record["iterations"] == 2 and len(record["gaps"]) == 2
+    assert set(record["weights"]) == {"speed", "lane", "headway", "crashed", "on_merge_lane"}
+    assert record["expert_features"]["crashed"] == 0.0
+    assert (tmp_path / "irl" / "curve.png").stat().st_size > 0
+    config = read_json(tmp_path / "irl" / "reward" / "config.json")
+    assert config["kind"] == "feature-reward" and config["features"] == "driving"
+    ok(
+        run_cli(
+            "expert",
+            "train",
+            "merge-v0",
+            "--reward",
+            tmp_path / "irl" / "reward",
+            "--steps",
+            "64",
+            "--set",
+            "n_envs=2",
+            "--eval-episodes",
+            "1",
+            "--out",
+            tmp_path / "rl",
+            cwd=tmp_path,
+        )
+    )
+    assert read_json(tmp_path / "rl" / "train.json")["env_steps"] >= 64

@@ -7,6 +7,7 @@ DATASET`` for what it reads; an expert is a policy folder, ``random`` or ``scrip
 
 from __future__ import annotations
 
+import functools
 import json
 import os
 import sys
@@ -185,6 +186,13 @@ def demos_collect(
         bool, typer.Option(help="Expert takes its most likely action.")
     ] = False,
     infos: Annotated[bool, typer.Option(help="Keep every step's info dict.")] = False,
+    features: Annotated[
+        str | None,
+        typer.Option(
+            help="Record these features of each state reached in the infos, for feature-maxent: "
+            "driving (highway-env's) or package.module:function; implies --infos."
+        ),
+    ] = None,
     env_set: EnvOptions = None,
     overwrite: Annotated[bool, typer.Option(help="Replace a dataset already at --out.")] = False,
     description: Annotated[
@@ -204,7 +212,15 @@ def demos_collect(
     folder, _ = save_target(out)
     if folder.exists() and not overwrite:
         raise UserError(f"{folder}: already exists; choose another --out, or pass --overwrite")
-    venv = make_vec(env, n_envs, **_env_kwargs(env_set))
+    kwargs = _env_kwargs(env_set)
+    if features is not None:
+        from apprentice.rewards.features import FeatureReward, env_features
+
+        phi = env_features(features)
+        kwargs["wrappers"] = [functools.partial(FeatureReward, features=phi)]
+        kwargs.setdefault("vectorization_mode", "sync")
+        infos = True
+    venv = make_vec(env, n_envs, **kwargs)
     try:
         policy = resolve_expert(
             expert, venv.single_observation_space, venv.single_action_space, seed=seed
@@ -475,7 +491,8 @@ app.add_typer(expert_app, name="expert")
 train_app = typer.Typer(
     help="Learn a policy from demonstrations: bc, dagger (data aggregation), smile (policy "
     "aggregation), gail and airl (adversarial, with a learned reward); or the reward behind "
-    "them (IRL): maxent, deep-maxent, gcl, apprenticeship, neat-irl. `apprentice train config "
+    "them (IRL): maxent, deep-maxent, feature-maxent, gcl, apprenticeship, neat-irl. "
+    "`apprentice train config "
     "ALGO` lists an algorithm's settings.",
     no_args_is_help=True,
 )
@@ -501,6 +518,10 @@ _TRAIN_HELP = {
     "neat-irl": "NEAT-IRL (Budhraja & Oates 2016): evolve (neat-python) a network from state "
     "features to state values whose greedy policy agrees with the demonstrations; its reward "
     "is the Bellman inversion of those values.",
+    "feature-maxent": "Feature-based MaxEnt IRL with an RL learner (PPO) in the loop: a reward "
+    "linear in features the simulator reports (--set features=driving: highway-env's speed, "
+    "lane, headway, crashed); record the demonstrations with `demos collect --features driving`. "
+    "The reward lands in OUT/reward, ready for `apprentice expert train ENV --reward OUT/reward`.",
     "gcl": "Guided cost learning (Finn 2016): sample-based MaxEnt IRL with an RL learner (PPO) "
     "in the loop, for tasks with unknown dynamics such as CartPole-v1.",
 }
@@ -621,6 +642,7 @@ for _algo in (
     "gcl",
     "maxent",
     "deep-maxent",
+    "feature-maxent",
     "apprenticeship",
     "neat-irl",
 ):
@@ -632,7 +654,8 @@ def train_config(
     algo: Annotated[
         str,
         typer.Argument(
-            help="bc, dagger, smile, gail, airl, gcl, maxent, deep-maxent, apprenticeship or neat-irl."
+            help="bc, dagger, smile, gail, airl, gcl, maxent, deep-maxent, feature-maxent, "
+            "apprenticeship or neat-irl."
         ),
     ],
 ) -> None:

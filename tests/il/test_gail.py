@@ -12,6 +12,7 @@ from apprentice.errors import UserError
 from apprentice.eval import References, evaluate
 from apprentice.experts import scripted_expert
 from apprentice.il import BCConfig
+from apprentice.il.bc import warm_start
 from apprentice.il.gail import GAIL, GAILConfig, gail
 from apprentice.nn import Policy
 from apprentice.rl import PPO, PPOConfig
@@ -95,7 +96,7 @@ def test_bc_warm_start_clones_the_expert_before_adversarial_training() -> None:
     demos = _demos(expert, n=2)
     run = GAIL(demos, GAILConfig(bc=BCConfig()), seed=0)
     run.learner.setup("CartPole-v1")
-    run._warm_start(BCConfig())
+    warm_start(run.learner.policy, demos, BCConfig(), seed=0, who="GAIL")
     flat = demos.transitions()
     agree = (run.learner.policy.act(flat.obs, deterministic=True) == flat.actions).mean()
     assert agree > 0.95

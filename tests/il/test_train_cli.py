@@ -61,7 +61,8 @@ def test_train_help_lists_commands(tmp_path: Path) -> None:
     verbs = re.findall(r"^│ ([\w-]+)\s", commands, re.MULTILINE)
     assert verbs == [
         *("bc", "dagger", "smile", "gail", "airl"),
-        *("gcl", "maxent", "deep-maxent", "apprenticeship", "neat-irl", "config"),
+        *("gcl", "maxent", "deep-maxent", "feature-maxent", "apprenticeship", "neat-irl"),
+        "config",
     ]
 
 

@@ -39,9 +39,8 @@ from gymnasium.vector import VectorEnv
 
 from apprentice.data.dataset import Dataset
 from apprentice.errors import UserError
-from apprentice.il.bc import BC, BCConfig
+from apprentice.il.bc import BCConfig, warm_start
 from apprentice.nn.policy import Policy
-from apprentice.nn.torch_policy import TorchPolicy
 from apprentice.rewards.discriminator import REWARD_FORMS, Discriminator, discriminator_loss
 from apprentice.rewards.learned import LearnedReward
 from apprentice.rl.common import check_fields, check_network_fields, check_spaces
@@ -378,7 +377,9 @@ class Adversarial(ABC):
             obs = self.demos.transitions().obs.reshape(self.demos.n_steps, -1).astype(np.float64)
             learner.fix_obs_normalization(obs.mean(0), obs.var(0))  # type: ignore[attr-defined]
         if first and self.config.bc is not None:
-            self._warm_start(self.config.bc)
+            warm_start(
+                learner.policy, self.demos, self.config.bc, seed=self.seed, who=type(self).__name__
+            )
 
         def with_disc_metrics(lrn: Learner, metrics: dict[str, float]) -> bool | None:
             metrics.update(self.metrics)
@@ -421,17 +422,3 @@ class Adversarial(ABC):
             env_steps=run.learner.env_steps,
             train_s=time.perf_counter() - start,
         )
-
-    def _warm_start(self, bc_config: BCConfig) -> None:
-        policy = self.learner.policy
-        if not isinstance(policy, TorchPolicy):
-            raise UserError(
-                f"{type(self).__name__}: BC warm start needs a torch policy, not "
-                f"{type(policy).__name__}"
-            )
-        copy = policy.copy()  # fit a copy: BC re-flattens the parameters it trains
-        meta = self.demos.metadata
-        BC(meta.observation_space, meta.action_space, bc_config, seed=self.seed, policy=copy).fit(
-            self.demos, progress=False
-        )
-        policy.module.load_state_dict(copy.module.state_dict())  # copies into the learner's views

@@ -399,6 +399,21 @@ def _acting_mode_after(module: torch.nn.Module) -> Iterator[None]:
         module.eval()
 
 
+def warm_start(policy: Any, demos: Dataset, config: BCConfig, *, seed: int, who: str) -> None:
+    """Clone ``demos`` into ``policy`` in place (an RL learner's, before it trains).
+
+    ``who`` names the caller in the error a policy that is not a torch policy gets.
+    """
+    if not isinstance(policy, TorchPolicy):
+        raise UserError(f"{who}: BC warm start needs a torch policy, not {type(policy).__name__}")
+    copy = policy.copy()  # fit a copy: BC re-flattens the parameters it trains
+    meta = demos.metadata
+    BC(meta.observation_space, meta.action_space, config, seed=seed, policy=copy).fit(
+        demos, progress=False
+    )
+    policy.module.load_state_dict(copy.module.state_dict())  # copies into the learner's views
+
+
 def _snapshot(module: torch.nn.Module) -> dict[str, torch.Tensor]:
     """A copy of the module's state (its parameters are views of a flat tensor: clone each)."""
     return {k: v.detach().clone() for k, v in module.state_dict().items()}

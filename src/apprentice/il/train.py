@@ -5,7 +5,8 @@ The folder ``out`` holds::
     out/policy/      the learned policy (load_policy; a mixture for smile)
     out/reward/      gail, airl and IRL: the learned reward (load_reward; expert train --reward)
     out/reward.png   grid worlds: true and learned reward, value map with the policy's arrows
-    out/curve.png    IRL: EVD (MaxEnt), margin (apprenticeship) or fitness (NEAT) per iteration
+    out/curve.png    IRL: EVD (MaxEnt), margin (apprenticeship), fitness (NEAT) or feature gap
+                     (feature MaxEnt) per iteration
     out/rounds/      dagger and smile: every round's labeled data and policy (for --resume)
     out/runs/        TensorBoard events (BC losses per epoch, figures per round)
     out/args.json    the command's arguments, so that --resume needs only --out
@@ -79,7 +80,13 @@ It leaves the network to ``auto`` (the Nature CNN), which drove RGB images best 
 def config_class(algo: str) -> type[Any]:
     """The config class of an imitation algorithm."""
     from apprentice.il import AIRLConfig, BCConfig, DAggerConfig, GAILConfig, SMILeConfig
-    from apprentice.irl import ApprenticeshipConfig, DeepMaxEntConfig, GCLConfig, MaxEntConfig
+    from apprentice.irl import (
+        ApprenticeshipConfig,
+        DeepMaxEntConfig,
+        FeatureMaxEntConfig,
+        GCLConfig,
+        MaxEntConfig,
+    )
     from apprentice.irl.neat_irl import NEATIRLConfig
 
     classes: dict[str, type[Any]] = {
@@ -93,6 +100,7 @@ def config_class(algo: str) -> type[Any]:
         "deep-maxent": DeepMaxEntConfig,
         "apprenticeship": ApprenticeshipConfig,
         "neat-irl": NEATIRLConfig,
+        "feature-maxent": FeatureMaxEntConfig,
     }
     if algo not in classes:
         raise UserError(f"unknown imitation algorithm {algo!r}; choose one of {', '.join(classes)}")
@@ -175,6 +183,10 @@ def train_imitation(
     if not adversarial and len(own) < len(items):
         raise UserError(f"--set learner.*: {algo} has no RL learner; it is for gail, airl and gcl")
     dataset = load_dataset(args["demos"])
+    if algo == "feature-maxent":
+        from apprentice.rewards.features import feature_counts
+
+        feature_counts(dataset, 1.0)  # the demonstrations must carry their features
     learner = None
     if adversarial:
         obs_space = dataset.metadata.observation_space

@@ -2,6 +2,9 @@
 
 - :mod:`apprentice.irl.maxent`: MaxEnt IRL (Ziebart 2008) and deep MaxEnt IRL (Wulfmeier 2015)
   on MDPs with known dynamics, with the expected value difference.
+- :mod:`apprentice.irl.feature_maxent`: feature-based MaxEnt IRL without known dynamics, a
+  linear reward over features the simulator reports (highway-env's driving features), its
+  expectation estimated by an RL learner in the loop.
 - :mod:`apprentice.irl.gcl`: guided cost learning (Finn 2016), sample-based MaxEnt IRL with an
   RL learner in the loop, for tasks whose dynamics are unknown.
 - :mod:`apprentice.irl.apprenticeship`: apprenticeship learning (Abbeel & Ng 2004) by matching
@@ -17,6 +20,12 @@ from apprentice.irl.apprenticeship import (
     apprenticeship,
     empirical_feature_expectations,
     stationary_mixture,
+)
+from apprentice.irl.feature_maxent import (
+    FeatureMaxEntConfig,
+    FeatureMaxEntResult,
+    feature_maxent,
+    maxent_gradient,
 )
 from apprentice.irl.gcl import GCL, GCLConfig, gcl, gcl_loss
 from apprentice.irl.maxent import (
@@ -35,6 +44,8 @@ __all__ = [
     "ApprenticeshipResult",
     "DeepMaxEntConfig",
     "EpisodeMixture",
+    "FeatureMaxEntConfig",
+    "FeatureMaxEntResult",
     "GCLConfig",
     "MaxEntConfig",
     "MaxEntResult",
@@ -44,8 +55,10 @@ __all__ = [
     "bellman_reward",
     "empirical_feature_expectations",
     "expected_value_difference",
+    "feature_maxent",
     "gcl",
     "gcl_loss",
+    "maxent_gradient",
     "maxent_irl",
     "neat_irl",
     "optimal_value",

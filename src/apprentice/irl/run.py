@@ -2,8 +2,8 @@
 
 :func:`fit` returns the policy and reward to save and the figures for ``train.json``, and
 writes the run's plots into the run folder: ``reward.png`` (grid worlds: true reward, learned
-reward, value map with the policy's arrows) and ``curve.png`` (EVD, margin or fitness per
-iteration). GCL, which needs an RL learner and env steps, runs with GAIL and AIRL in
+reward, value map with the policy's arrows) and ``curve.png`` (EVD, margin, fitness or feature
+gap per iteration). GCL, which needs an RL learner and env steps, runs with GAIL and AIRL in
 :mod:`apprentice.il.train`.
 """
 
@@ -20,7 +20,7 @@ from apprentice.errors import UserError
 TABULAR = ("maxent", "deep-maxent", "neat-irl")
 """IRL algorithms that need an env with known dynamics (a TabularMDP); apprenticeship
 learning is exact with one and samples without."""
-IRL = (*TABULAR, "apprenticeship")
+IRL = (*TABULAR, "apprenticeship", "feature-maxent")
 """The IRL algorithms :func:`fit` runs."""
 PLOTS = ("reward.png", "curve.png")
 """What :func:`fit` may write into the run folder besides the policy and reward."""
@@ -150,6 +150,31 @@ def fit(
             title=f"apprenticeship ({config.method}) on {env_id}",
         )
         table = getattr(reward, "table", None)
+    elif algo == "feature-maxent":
+        from apprentice.irl.feature_maxent import feature_maxent
+
+        fm = feature_maxent(env_id, dataset, config, seed=seed, progress=progress)
+        policy, reward = fm.policy, fm.reward
+        names = reward.names or tuple(str(i) for i in range(len(fm.weights)))
+        record.update(
+            {
+                "iterations": len(fm.gaps),
+                "weights": dict(zip(names, fm.weights.tolist(), strict=True)),
+                "expert_features": dict(zip(names, fm.expert_features.tolist(), strict=True)),
+                "learner_features": dict(zip(names, fm.features[-1].tolist(), strict=True)),
+                "gaps": fm.gaps.tolist(),
+                "env_returns": fm.env_returns.tolist(),
+                "env_steps": fm.env_steps,
+                "irl_s": fm.seconds,
+            }
+        )
+        curve(
+            record["gaps"],
+            folder / "curve.png",
+            ylabel="feature gap ||mu_E - mu_i||",
+            title=f"feature MaxEnt IRL on {env_id}",
+        )
+        table = None
     else:
         raise UserError(f"unknown IRL algorithm {algo!r}; choose one of {', '.join(IRL)}")
     if mdp is not None and mdp.grid_shape is not None and table is not None:

@@ -85,23 +85,34 @@ class LearnedReward:
 
 
 if TYPE_CHECKING:
+    from apprentice.rewards.features import LinearFeatureReward
     from apprentice.rewards.state import LinearReward, TableReward
 
-    RewardModel = LearnedReward | TableReward | LinearReward
+    RewardModel = LearnedReward | TableReward | LinearReward | LinearFeatureReward
 
 
 def load_reward(path: str | os.PathLike[str]) -> RewardModel:
     """Load the reward/ folder of a gail, airl or IRL run (any reward model's ``save``)."""
+    from apprentice.rewards.features import LinearFeatureReward
     from apprentice.rewards.state import LinearReward, TableReward, load_state_reward
 
     folder = Path(path)
     hint = "give the reward/ folder of a gail, airl or IRL run"
     config, tensors = read_model(folder, noun="reward", hint=hint)
     file = folder / CONFIG_FILE
-    kinds = (KIND, TableReward.kind, LinearReward.kind)
+    kinds = (KIND, TableReward.kind, LinearReward.kind, LinearFeatureReward.kind)
     if config["kind"] not in kinds:
         raise UserError(f"{file}: holds a {config['kind']!r}, not a learned reward; {hint}")
     try:
+        if config["kind"] == LinearFeatureReward.kind:
+            return LinearFeatureReward(
+                tensors["values"].numpy(),
+                str(config["features"]),
+                space_from_json(config["observation_space"], f"{file}, observation_space"),
+                space_from_json(config["action_space"], f"{file}, action_space"),
+                names=tuple(config.get("names", ())),
+                source=str(config.get("source", "")),
+            )
         if config["kind"] != KIND:
             return load_state_reward(
                 config,

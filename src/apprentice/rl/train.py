@@ -166,8 +166,9 @@ def train_expert(
     """Train ``algo`` (default PPO) on ``env_id`` for ``steps`` env steps into ``out``.
 
     With ``reward`` (a learned reward folder, e.g. a gail or airl run's ``reward/``), the
-    learner optimises that reward instead of the env's; the final evaluation still reports the
-    env's own return. Its path is kept in ``out/reward.json`` so that ``resume`` uses it again.
+    learner optimises that reward instead of the env's (a feature MaxEnt reward, which reads the
+    simulator, by wrapping the training env in its ``FeatureReward``); the final evaluation
+    still reports the env's own return. Its path is kept in ``out/reward.json`` so that ``resume`` uses it again.
 
     Returns the summary also written to ``out/train.json``. With ``overwrite``, the run already
     in ``out`` is removed when training starts. With ``resume``, ``out/checkpoint`` is loaded
@@ -188,14 +189,19 @@ def train_expert(
         if reward is not None and str(Path(reward).resolve()) != saved:
             raise UserError(f"--resume: the run in {folder} was trained with --reward {saved}")
         reward = saved
-    reward_fn = None
+    reward_fn: Any = None
+    wrappers: dict[str, Any] = {}
     if reward is not None:
         from apprentice.rewards import load_reward
+        from apprentice.rewards.features import LinearFeatureReward
         from apprentice.rl.common import check_env_id
 
         reward_fn = load_reward(reward)
         what = f"--reward {reward}: does not fit {env_id}"
         check_env_id(env_id, reward_fn.observation_space, reward_fn.action_space, what)
+        if isinstance(reward_fn, LinearFeatureReward):  # it reads the simulator: the env pays it
+            wrappers = {"wrappers": [reward_fn.wrapper()], "vectorization_mode": "sync"}
+            reward_fn = None
     if resume:
         if overrides:
             raise UserError("--resume continues a run with its saved config; drop --set")
@@ -233,7 +239,7 @@ def train_expert(
             else:
                 path.unlink()
     n_envs = int(getattr(learner.config, "n_envs", 1))
-    env = make_vec(env_id, n_envs)
+    env = make_vec(env_id, n_envs, **wrappers)
     eval_env = make_vec(env_id, min(n_envs, eval_episodes))
     folder.mkdir(parents=True, exist_ok=True)
     if reward is not None and not resume:
