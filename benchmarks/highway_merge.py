@@ -130,7 +130,7 @@ def train(
         )
         found = feature_maxent(ENV, demos, cfg, seed=seed, progress=False)
         weights = dict(zip(FEATURE_NAMES, found.weights.round(3).tolist(), strict=True))
-        print(f"maxent: weights {weights}; feature gap per iteration {found.gaps.round(2)}")
+        print(f"{algo}: weights {weights}; feature gap per iteration {found.gaps.round(2)}")
         return found.policy, {
             "train_s": found.seconds,
             "env_steps": found.env_steps,
