@@ -201,6 +201,8 @@ def feature_maxent(
     """
     cfg = config or FeatureMaxEntConfig()
     start = time.perf_counter()
+    if cfg.bc is not None and not isinstance(demos, Dataset):
+        raise UserError("feature_maxent: a BC warm start needs the demos as a Dataset")
     phi = env_features(cfg.features) if features is None else features
     rl = _learner(learner, cfg, seed)
     gamma = float(getattr(rl.config, "gamma", 0.99))
@@ -216,10 +218,8 @@ def feature_maxent(
     try:
         rl.setup(venv)
         if cfg.bc is not None:
-            trajs = demos if isinstance(demos, Dataset) else None
-            if trajs is None:
-                raise UserError("feature_maxent: a BC warm start needs the demos as a Dataset")
-            warm_start(rl.policy, trajs, cfg.bc, seed=seed, who="feature_maxent")
+            assert isinstance(demos, Dataset)  # checked above
+            warm_start(rl.policy, demos, cfg.bc, seed=seed, who="feature_maxent")
         with Progress(
             cfg.iterations, "feature MaxEnt IRL", unit="iterations", disable=not progress
         ) as bar:
