@@ -13,6 +13,7 @@ from gymnasium import spaces
 
 from apprentice.data import Dataset, Trajectory, collect
 from apprentice.errors import UserError
+from apprentice.il import BCConfig
 from apprentice.irl import FeatureMaxEntConfig, feature_maxent, maxent_gradient
 from apprentice.nn.policy import FunctionPolicy
 from apprentice.rewards import load_reward
@@ -191,8 +192,6 @@ def test_saved_reward_loads_and_pays_the_same(tmp_path):
 
 def test_bc_warm_start_clones_the_demonstrations_before_the_first_iteration():
     """With a BC warm start, the first policy already walks to the demonstrated end."""
-    from apprentice.il import BCConfig
-
     demos = corridor_demos(action=0, episodes=2)
     cfg = FeatureMaxEntConfig(iterations=1, rl_steps=64, mc_episodes=4, n_envs=2, bc=BCConfig())
     result = feature_maxent(
@@ -254,6 +253,10 @@ def test_demonstrations_without_features_are_refused():
         feature_maxent(CORRIDOR, trajs, CONFIG, features=corridor_features, progress=False)
     with pytest.raises(UserError, match="learner config"):
         feature_maxent(CORRIDOR, trajs, CONFIG, features=corridor_features, learner="ppo")
+    with pytest.raises(UserError, match="needs the demos as a Dataset"):
+        feature_maxent(
+            CORRIDOR, trajs, FeatureMaxEntConfig(bc=BCConfig()), features=corridor_features
+        )
     with pytest.raises(UserError, match="features 'nowhere'"):
         feature_maxent(CORRIDOR, trajs, FeatureMaxEntConfig(features="nowhere"))
 
