@@ -47,7 +47,7 @@ from apprentice.envs import make_vec
 from apprentice.eval import References, evaluate, normalized_score
 from apprentice.il import BC, BCConfig, DAggerConfig, SMILeConfig, dagger, smile
 from apprentice.nn import Policy, RandomPolicy, load_policy
-from apprentice.rl.train import train_expert
+from apprentice.runs import ExpertArgs, train_expert
 
 EXPERTS: dict[str, tuple[str, int, tuple[str, ...]]] = {
     "CartPole-v1": ("ppo", 100_000, ()),
@@ -81,16 +81,8 @@ def expert_for(env_id: str, root: Path) -> Policy:
     if not (folder / "policy" / "config.json").is_file():
         algo, steps, overrides = EXPERTS[env_id]
         print(f"training the {algo} expert for {env_id} ({steps} steps) into {folder}", flush=True)
-        train_expert(
-            env_id,
-            folder,
-            algo=algo,
-            steps=steps,
-            overrides=overrides,
-            seed=0,
-            overwrite=True,
-            progress=False,
-        )
+        args = ExpertArgs(env=env_id, algo=algo, steps=steps, overrides=overrides, seed=0)
+        train_expert(args, folder, overwrite=True, progress=False)
     return load_policy(folder / "policy")
 
 

@@ -132,7 +132,7 @@ def train(
         weights = dict(zip(FEATURE_NAMES, found.weights.round(3).tolist(), strict=True))
         print(f"{algo}: weights {weights}; feature gap per iteration {found.gaps.round(2)}")
         return found.policy, {
-            "train_s": found.seconds,
+            "train_s": found.train_s,
             "env_steps": found.env_steps,
             "weights": weights,
             "expert_features": found.expert_features.tolist(),

@@ -1,4 +1,4 @@
-"""Apprenticeship learning (Abbeel & Ng 2004) on seed 002's three-sensor car.
+"""Apprenticeship learning (Abbeel & Ng 2004) on the self-driving IRL survey's three-sensor car.
 
 Protocol: ``apprentice/SensorCar-v0`` (fixed start, 1000-step episodes, the 8 features of the
 observation as ``phi``). ``mu_E`` is estimated from ``DEMOS`` (20) episodes of the scripted
@@ -145,14 +145,14 @@ def run(seed: int = 0, quick: bool = False) -> dict[str, Any]:
         def report(it: Iteration, method: str = method) -> None:
             print(
                 f"  {method} i={it.index} t={it.margin:.3f} ||mu_i - mu_E||={it.distance:.3f} "
-                f"gain={it.gain:.3f} ({it.seconds:.0f} s)",
+                f"gain={it.gain:.3f} ({it.train_s:.0f} s)",
                 flush=True,
             )
 
         result = apprenticeship(
             ENV, demos, config, learner=PPO_CONFIG, seed=seed, callback=report, progress=False
         )
-        seconds = result.seconds
+        seconds = result.train_s
         out["methods"][method] = {
             "rl_steps_run": len(result.policies) - 1,
             "converged": result.converged,

@@ -1,6 +1,6 @@
-"""NEAT-IRL on seed 002's grid worlds: one goal and two, 4 demonstrations each.
+"""NEAT-IRL on the self-driving IRL survey's grid worlds: one goal and two, 4 demonstrations each.
 
-Protocol (seed 002, after Budhraja & Oates 2016): a 5 x 5 ``apprentice/GridWorld-v0`` with 5
+Protocol (the self-driving IRL survey, after Budhraja & Oates 2016): a 5 x 5 ``apprentice/GridWorld-v0`` with 5
 actions (stay included), no slip, discount 0.9, goal reward 1. The expert is ``optimal_policy``
 of the true reward (ties: the first best action). For each seed, 4 demonstrations of ``length``
 steps are recorded from uniformly random start cells (``collect(..., seed=seed)``, most likely
@@ -9,7 +9,7 @@ the same seed. Its greedy policy is scored on every state, tie-aware: a state co
 learned action is among the expert's optimal actions (``optimal_actions`` of the true ``Q``).
 
 Tasks: the one-goal grid (goal at row 1, column 3: an inner cell, so ``V`` must peak there) and
-the two-goal grid (goals in the top-right and bottom-left corners, two of seed 002's three), each
+the two-goal grid (goals in the top-right and bottom-left corners, two of the self-driving IRL survey's three), each
 with ``goal-distance`` features (the distances to the goal cells) and ``coords`` (row and
 column), and on the two-goal grid demonstrations of length 2 and 4 and an ablation without the
 margin and tie terms of the fitness. ``goals demonstrated`` counts the goals the 4
@@ -121,7 +121,7 @@ def run(seeds: tuple[int, ...] = (0, 1, 2, 3, 4), quick: bool = False) -> dict[s
                     "demo_agreement": result.agreement,
                     "goals_demonstrated": goals_demonstrated(env, demos),
                     "generations": result.generations,
-                    "wall_time": result.wall_time,
+                    "train_s": result.train_s,
                     "nodes": result.nodes,
                     "connections": result.connections,
                 }
@@ -135,7 +135,7 @@ def run(seeds: tuple[int, ...] = (0, 1, 2, 3, 4), quick: bool = False) -> dict[s
             "agreement_mean": float(np.mean(agreement)),
             "agreement": agreement,
             "generations_mean": float(np.mean([r["generations"] for r in rows])),
-            "wall_time_mean": float(np.mean([r["wall_time"] for r in rows])),
+            "train_s_mean": float(np.mean([r["train_s"] for r in rows])),
             "runs": rows,
         }
     return {
@@ -179,7 +179,7 @@ def print_table(results: dict[str, Any], seeds: str) -> None:
             " ".join(f"{a:.2f}" for a in task["agreement"]),
             " ".join(str(r["goals_demonstrated"]) for r in task["runs"]),
             f"{task['generations_mean']:.0f}",
-            f"{task['wall_time_mean']:.2f}",
+            f"{task['train_s_mean']:.2f}",
         )
     Console(width=120).print(table)
 

@@ -1,9 +1,9 @@
-"""Seed 004's Table 1 on CarRacing-v3: lane following from camera images, on held-out tracks.
+"""The Duckietown thesis's Table 1 on CarRacing-v3: lane following from camera images, on held-out tracks.
 
-Rows: the pure-pursuit expert; BC and DAgger with and without road thresholding (seed 004's
+Rows: the pure-pursuit expert; BC and DAgger with and without road thresholding (the Duckietown thesis's
 small CNN), and on RGB with the Nature CNN (``network="auto"``); GAIL warm-started by BC, its
 BC pretraining alone, and GAIL from scratch (its policy is the Nature CNN). Every
-policy is driven for ``--episodes`` (5, as seed 004) episodes on held-out tracks
+policy is driven for ``--episodes`` (5, as the Duckietown thesis) episodes on held-out tracks
 (``tracks="eval"``: track seeds never used for demonstrations or training) in the standard
 colours; the columns are the medians of survival time, distance travelled along the centre line,
 lateral deviation and time off the road (``apprentice.eval.driving``), and the training time.
@@ -21,7 +21,7 @@ survival; BC-pretrained GAIL at least as good as its BC pretraining.
     python benchmarks/lane_following.py [--quick] [--rows expert,bc,bc-thr,...]
 
 Prints the table and writes benchmarks/results/lane_following.json (and a PNG of the DAgger
-and expert paths, seed 004's Figure 28). No peer library runs this task (imitation has no
+and expert paths, the Duckietown thesis's Figure 28). No peer library runs this task (imitation has no
 CarRacing recipe); wall times are ours only. Run it with nothing else on the machine.
 """
 
@@ -88,7 +88,7 @@ SEED_004 = {  # Table 1 (Duckietown, metres and seconds; lateral deviation as pr
 
 
 def bc_config(epochs: int, network: str = "small-cnn") -> BCConfig:
-    """Seed 004's small CNN (or ``network``), with a step size and batch for ~10k frames here."""
+    """The Duckietown thesis's small CNN (or ``network``), with a step size and batch for ~10k frames here."""
     return BCConfig(network=network, learning_rate=1e-3, batch_size=64, epochs=epochs, patience=3)
 
 
@@ -171,7 +171,7 @@ def table(rows: list[dict[str, Any]], expert_distance: float | None) -> Table:
         "lateral dev.",
         "off road [s]",
         "train [s]",
-        "seed 004 (surv, dist m, lat, infr)",
+        "thesis (surv, dist m, lat, infr)",
     ):
         t.add_column(col, justify="left" if col == "algorithm" else "right")
     for r in rows:

@@ -1,10 +1,10 @@
-"""The pursuit game: how fast the batched env steps, and seed 003's Table 4.1 on its default game.
+"""The pursuit game: how fast the batched env steps, and the pursuit-game thesis's Table 4.1 on its default game.
 
 Speed: env steps per second of ``PursuitVectorEnv`` with 1,024 games (random human actions,
 Team Computer playing ``chase``), against what a user gets from the single Gymnasium env: a
 ``gymnasium.vector.SyncVectorEnv`` of 1,024 ``PursuitEvasionEnv``. Same process, one core each.
 
-Table 4.1 analog on the default game (8x8, one human against two computers playing seed 003's
+Table 4.1 analog on the default game (8x8, one human against two computers playing the pursuit-game thesis's
 chase): PPO, TRPO, A2C and ACKTR trained on the game's reward for ``--rl-steps`` env steps, DQN
 (on the joint ``Discrete(4)`` action) for ``--dqn-steps``; BC and GAIL (PPO generator with the
 PPO row's settings, BC warm start, ``GAIL_CONFIG``) trained on the successful games among
@@ -12,7 +12,7 @@ PPO row's settings, BC warm start, ``GAIL_CONFIG``) trained on the successful ga
 reset with seed 1,000,000 + i, most likely actions), with its training time. Reference rows:
 random play, the scripted evader, and the exact optimum: the best any policy can do, found by
 dynamic programming over all 16.9M states of the default game (``optimum``; about 3 GB of
-memory and a minute; ``--no-optimum`` skips it). Seed 003's own rows are printed beside.
+memory and a minute; ``--no-optimum`` skips it). The pursuit-game thesis's own rows are printed beside.
 
     python benchmarks/pursuit.py [--speed-only] [--rl-steps 4000000] [--seed 0]
 
@@ -321,8 +321,10 @@ def rows(args: argparse.Namespace, console: Console) -> list[dict[str, Any]]:
 
 
 def report(found: list[dict[str, Any]], console: Console) -> None:
-    table = Table(title="seed 003 Table 4.1 on the default game: % of 1,000 new games won")
-    for col in ("algorithm", "type", "won %", "train s", "seed 003 won %", "seed 003 hours"):
+    table = Table(
+        title="Table 4.1 of the pursuit-game thesis, on the default game: % of 1,000 new games won"
+    )
+    for col in ("algorithm", "type", "won %", "train s", "thesis won %", "thesis hours"):
         table.add_column(col)
     for row in found:
         key = row["algorithm"].split()[0]

@@ -34,9 +34,10 @@ from rich.table import Table
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.env_util import make_vec_env
 
+import apprentice.rl  # noqa: F401  (registers the learners)
+from apprentice import registry
 from apprentice.envs import make_vec
 from apprentice.eval import evaluate
-from apprentice.rl import LEARNERS
 
 ENV_ID = "CartPole-v1"
 TARGET = 475.0
@@ -92,7 +93,7 @@ def eval_sb3(model: Any, seed: int) -> float:
 
 
 def run_apprentice(algo: str, steps: int, seed: int, eval_every: int) -> dict[str, Any]:
-    learner = LEARNERS[algo](seed=seed)
+    learner = registry.learner(algo)(seed=seed)
     learner.setup(ENV_ID)  # build networks and optimizers outside the clock, as for the peer
     clock = Clock(eval_every, lambda: eval_apprentice(learner.policy, seed + 1000))
     learner.learn(
@@ -202,7 +203,7 @@ def sb3_model(algo: str, cfg: Any, seed: int) -> Any:
 
 
 def run_sb3(algo: str, steps: int, seed: int, eval_every: int) -> dict[str, Any]:
-    cfg = LEARNERS[algo].config_class()
+    cfg = registry.learner(algo).config_class()
     model = sb3_model(algo, cfg, seed)
 
     class Hook(BaseCallback):

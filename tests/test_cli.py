@@ -1,42 +1,96 @@
-"""The ``apprentice`` command, run as a real subprocess (``python -m apprentice``).
+"""The ``apprentice`` command, run in this process as the console script runs it.
 
-Each call costs a Python start-up plus imports, so datasets that several tests only read are made
-once per module. Most tests give ``--out`` as an absolute path; the tests named ``*_relative_*``
-cover the relative paths a user types at a shell.
+:func:`run_cli` calls :func:`apprentice.cli.main` with the arguments, in a working folder, with its
+output captured and its exit status returned, as a shell would see them; that saves each call the
+seconds a new Python spends importing torch. A few tests run the real console script in a
+subprocess (:func:`run_process`) to show the two agree. Datasets that several tests only read are
+made once per module. Most tests give ``--out`` as an absolute path; the tests named
+``*_relative_*`` cover the relative paths a user types at a shell.
 """
 
 from __future__ import annotations
 
+import contextlib
+import io
 import json
 import math
 import os
 import re
 import subprocess
 import sys
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pytest
 
+from apprentice.cli import main
+
 TIMEOUT_S = 180
 
 
-def run_cli(*args: str | os.PathLike[str], cwd: Path) -> subprocess.CompletedProcess[str]:
-    """``python -m apprentice ARGS`` in ``cwd``, quiet, with Minari datasets under ``cwd/minari``."""
-    env = {**os.environ, "APPRENTICE_QUIET": "1", "MINARI_DATASETS_PATH": str(cwd / "minari")}
-    return subprocess.run(
+@dataclass(frozen=True)
+class Completed:
+    """What a shell sees of a finished command: exit status, standard output and error."""
+
+    returncode: int
+    stdout: str
+    stderr: str
+
+
+@contextlib.contextmanager
+def _environment(cwd: Path, env: dict[str, str]) -> Any:
+    saved = {key: os.environ.get(key) for key in env}
+    old = Path.cwd()
+    os.environ.update(env)
+    os.chdir(cwd)
+    try:
+        yield
+    finally:
+        os.chdir(old)
+        for key, value in saved.items():
+            if value is None:
+                os.environ.pop(key, None)
+            else:
+                os.environ[key] = value
+
+
+def _env(cwd: Path) -> dict[str, str]:
+    return {"APPRENTICE_QUIET": "1", "MINARI_DATASETS_PATH": str(cwd / "minari")}
+
+
+def run_cli(*args: str | os.PathLike[str], cwd: Path) -> Completed:
+    """``apprentice ARGS`` in ``cwd``, quiet, with Minari datasets under ``cwd/minari``."""
+    out, err = io.StringIO(), io.StringIO()
+    code = 0
+    with (
+        _environment(cwd, _env(cwd)),
+        contextlib.redirect_stdout(out),
+        contextlib.redirect_stderr(err),
+    ):
+        try:
+            main([str(a) for a in args])
+        except SystemExit as exc:
+            code = exc.code if isinstance(exc.code, int) else int(exc.code is not None)
+    return Completed(code, out.getvalue(), err.getvalue())
+
+
+def run_process(*args: str | os.PathLike[str], cwd: Path) -> Completed:
+    """``python -m apprentice ARGS`` in a new process, as :func:`run_cli` otherwise."""
+    proc = subprocess.run(
         [sys.executable, "-m", "apprentice", *map(str, args)],
         cwd=cwd,
-        env=env,
+        env={**os.environ, **_env(cwd)},
         capture_output=True,
         text=True,
         timeout=TIMEOUT_S,
         check=False,
     )
+    return Completed(proc.returncode, proc.stdout, proc.stderr)
 
 
-def ok(proc: subprocess.CompletedProcess[str]) -> subprocess.CompletedProcess[str]:
+def ok(proc: Completed) -> Completed:
     """Assert the command succeeded, showing its output when it did not."""
     assert proc.returncode == 0, (
         f"exit {proc.returncode}\n--- stdout\n{proc.stdout}\n--- stderr\n{proc.stderr}"
@@ -45,7 +99,7 @@ def ok(proc: subprocess.CompletedProcess[str]) -> subprocess.CompletedProcess[st
     return proc
 
 
-def assert_user_error(proc: subprocess.CompletedProcess[str]) -> str:
+def assert_user_error(proc: Completed) -> str:
     """Assert the CLI's contract for a user mistake; return the error line."""
     detail = f"exit {proc.returncode}\n--- stdout\n{proc.stdout}\n--- stderr\n{proc.stderr}"
     assert proc.returncode == 2, detail
@@ -68,9 +122,7 @@ def table_value(text: str, key: str) -> str:
     return match.group(1)
 
 
-def collect(
-    cwd: Path, out: str | Path, *extra: str, episodes: int = 3
-) -> subprocess.CompletedProcess[str]:
+def collect(cwd: Path, out: str | Path, *extra: str, episodes: int = 3) -> Completed:
     return run_cli(
         "demos",
         "collect",
@@ -95,7 +147,7 @@ def workdir(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 
 @pytest.fixture(scope="module")
-def demos(workdir: Path) -> tuple[Path, subprocess.CompletedProcess[str], Any]:
+def demos(workdir: Path) -> tuple[Path, Completed, Any]:
     """A 3-episode scripted CartPole dataset; (folder, the collect call, its --json)."""
     folder = workdir / "demos"
     proc = ok(
@@ -705,7 +757,7 @@ def test_expert_config_lists_fields(tmp_path: Path) -> None:
 # --- quickstart ------------------------------------------------------------------------------
 
 
-def _check_quickstart(proc: subprocess.CompletedProcess[str], out: Path) -> None:
+def _check_quickstart(proc: Completed, out: Path) -> None:
     ok(proc)
     assert re.search(r"^│ random\s+│", proc.stdout, re.MULTILINE), proc.stdout
     assert re.search(r"^│ expert\b", proc.stdout, re.MULTILINE), proc.stdout
@@ -812,7 +864,7 @@ def test_lane_following_collect_eval_driving_plot_and_render(tmp_path: Path) -> 
     assert (tmp_path / "p.png").stat().st_size > 0 and (tmp_path / "r.gif").stat().st_size > 0
 
 
-def collect_merge(tmp_path: Path, *extra: str) -> subprocess.CompletedProcess[str]:
+def collect_merge(tmp_path: Path, *extra: str) -> Completed:
     """Two idm-mobil episodes of merge-v0 into ``tmp_path/d``."""
     return ok(
         run_cli(
@@ -823,7 +875,7 @@ def collect_merge(tmp_path: Path, *extra: str) -> subprocess.CompletedProcess[st
     )
 
 
-def train_feature_maxent(tmp_path: Path, *extra: str) -> subprocess.CompletedProcess[str]:
+def train_feature_maxent(tmp_path: Path, *extra: str) -> Completed:
     """``train feature-maxent`` on ``tmp_path/d`` into ``tmp_path/irl``."""
     return run_cli(
         *("train", "feature-maxent", "merge-v0", "--demos", tmp_path / "d"),
@@ -863,9 +915,15 @@ def test_highway_feature_maxent_from_collect_to_a_retrained_expert(tmp_path: Pat
     sizes = ["iterations=2", "rl_steps=64", "mc_episodes=1", "n_envs=2"]
     ok(train_feature_maxent(tmp_path, *(a for item in sizes for a in ("--set", item))))
     record = read_json(tmp_path / "irl" / "train.json")
-    assert record["iterations"] == 2 and len(record["gaps"]) == 2
-    assert set(record["weights"]) == {"speed", "lane", "headway", "crashed", "on_merge_lane"}
-    assert record["expert_features"]["crashed"] == 0.0
+    assert record["figures"]["iterations"] == 2 and len(record["figures"]["gaps"]) == 2
+    assert set(record["figures"]["weights"]) == {
+        "speed",
+        "lane",
+        "headway",
+        "crashed",
+        "on_merge_lane",
+    }
+    assert record["figures"]["expert_features"]["crashed"] == 0.0
     assert (tmp_path / "irl" / "curve.png").stat().st_size > 0
     config = read_json(tmp_path / "irl" / "reward" / "config.json")
     assert config["kind"] == "feature-reward" and config["features"] == "driving"

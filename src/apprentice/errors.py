@@ -14,3 +14,7 @@ class UserError(Exception):
 
 class DataError(UserError, ValueError):
     """Data that breaks the demonstration contract (shapes, dtypes, lengths, values)."""
+
+
+class Note(UserWarning):
+    """Something the user should know about a run that is not an error (the CLI prints it)."""

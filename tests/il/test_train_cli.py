@@ -1,4 +1,4 @@
-"""``apprentice train bc|dagger|smile|gail|airl`` and ``apprentice train config``, as subprocesses.
+"""``apprentice train bc|dagger|smile|gail|airl`` and ``apprentice train config``.
 
 Budgets are tiny (a few BC epochs, one or two rounds of 200 steps): these tests check what the
 commands write and refuse, not how well the learners learn.
@@ -8,14 +8,13 @@ from __future__ import annotations
 
 import re
 import shutil
-import subprocess
 from pathlib import Path
 
 import numpy as np
 import pytest
 from safetensors.torch import load_file
 
-from test_cli import assert_user_error, collect, ok, read_json, run_cli
+from test_cli import Completed, assert_user_error, collect, ok, read_json, run_cli
 
 BC_BUDGET = ("--set", "epochs=5", "--eval-episodes", "2", "-q")
 ROUND_BUDGET = (
@@ -43,7 +42,7 @@ def cartpole_obs(n: int = 64) -> np.ndarray:
     return (rng.normal(size=(n, 4)) * [1.0, 1.0, 0.1, 1.0]).astype(np.float32)
 
 
-def train(algo: str, cwd: Path, *args: str | Path) -> subprocess.CompletedProcess[str]:
+def train(algo: str, cwd: Path, *args: str | Path) -> Completed:
     return run_cli("train", algo, *args, cwd=cwd)
 
 
@@ -55,15 +54,32 @@ def table_fields(text: str) -> list[str]:
 # --- help and config -------------------------------------------------------------------------
 
 
-def test_train_help_lists_commands(tmp_path: Path) -> None:
+def _panel(text: str, title: str) -> list[str]:
+    """The command names listed in the help panel called ``title``."""
+    body = text.split(f"─ {title} ─", 1)[1].split("╰", 1)[0]
+    return re.findall(r"^│ ([\w-]+)\s", body, re.MULTILINE)
+
+
+def test_train_help_lists_commands_by_kind(tmp_path: Path) -> None:
     proc = ok(run_cli("train", "--help", cwd=tmp_path))
-    commands = proc.stdout.split("Commands", 1)[1]
-    verbs = re.findall(r"^│ ([\w-]+)\s", commands, re.MULTILINE)
-    assert verbs == [
-        *("bc", "dagger", "smile", "gail", "airl"),
-        *("gcl", "maxent", "deep-maxent", "feature-maxent", "apprenticeship", "neat-irl"),
-        "config",
+    assert _panel(proc.stdout, "Imitation") == ["airl", "bc", "dagger", "gail", "smile"]
+    assert _panel(proc.stdout, "Reward learning") == [
+        *("apprenticeship", "deep-maxent", "feature-maxent", "gcl", "maxent", "neat-irl")
     ]
+    assert _panel(proc.stdout, "Commands") == ["config"]
+
+
+def test_each_command_takes_the_options_of_its_algorithm(tmp_path: Path) -> None:
+    def options(algo: str) -> set[str]:
+        return set(
+            re.findall(r"(--[a-z-]+)", ok(run_cli("train", algo, "--help", cwd=tmp_path)).stdout)
+        )
+
+    shared = {"--out", "--demos", "--expert", "--set", "--seed", "--overwrite", "--eval-episodes"}
+    assert shared <= options("bc") and not {"--steps", "--resume"} & options("bc")
+    assert {"--resume", "--preset"} <= options("dagger") and "--steps" not in options("dagger")
+    assert {"--steps", "--preset"} <= options("gail") and "--resume" not in options("gail")
+    assert "--preset" not in options("maxent")
 
 
 def test_top_level_help_lists_train(tmp_path: Path) -> None:
@@ -108,12 +124,13 @@ def test_train_bc(demos: Path, workdir: Path) -> None:
     summary = read_json(out / "train.json")
     assert summary == read_json(workdir / "bc.json")
     assert summary["algo"] == "bc" and summary["env_id"] == "CartPole-v1"
-    assert summary["bc"]["epochs"] == 5
+    assert summary["figures"]["bc"]["epochs"] == 5
     assert summary["config"]["epochs"] == 5
     assert summary["demos"]["steps"] == load_dataset(demos).n_steps == 1500
     assert summary["demos"]["episodes"] == 3
     assert summary["env_steps"] == 0
-    assert "rounds" not in summary
+    assert "rounds" not in summary["figures"]
+    assert summary["kind"] == "imitation" and summary["reward"] is None
     assert summary["eval"]["episodes"] == 2
     assert isinstance(summary["eval"]["mean_return"], float)
     # --expert scripted:cartpole sets the normalized score's references
@@ -135,13 +152,38 @@ def test_train_bc(demos: Path, workdir: Path) -> None:
     assert len(set(actions.tolist())) == 2  # pushes both ways, depending on the state
 
 
-def test_train_bc_without_expert_has_no_normalized_score(demos: Path, workdir: Path) -> None:
+def test_train_bc_scores_against_the_datasets_expert(demos: Path, workdir: Path) -> None:
     out = workdir / "bc-plain"
     proc = ok(train("bc", workdir, "CartPole-v1", "--demos", demos, "--out", out, *BC_BUDGET))
-    assert "normalized" not in proc.stdout
+    assert "normalized" in proc.stdout and not proc.stderr.strip()
     summary = read_json(out / "train.json")
-    assert summary["expert"] is None  # bc does not take the dataset's expert
+    assert summary["expert"] == "scripted:cartpole"  # the one the dataset names
+    assert summary["eval"]["references"]["expert"] == 500.0
+
+
+def test_an_expert_that_is_not_here_costs_only_the_normalized_score(
+    demos: Path, workdir: Path
+) -> None:
+    from apprentice import load_dataset, save_dataset
+    from apprentice.data import Dataset
+
+    folder = workdir / "elsewhere"  # recorded by an expert this machine does not have
+    trajs = list(load_dataset(demos))
+    save_dataset(Dataset.from_trajectories(trajs, env="CartPole-v1", expert="runs/gone"), folder)
+    out = workdir / "bc-elsewhere"
+    proc = ok(train("bc", workdir, "CartPole-v1", "--demos", folder, "--out", out, *BC_BUDGET))
+    assert "normalized" not in proc.stdout
+    notes = [line for line in proc.stderr.splitlines() if line.strip()]
+    assert len(notes) == 1 and notes[0].startswith("note: ") and "runs/gone" in notes[0]
+    assert "--expert" in notes[0]
+    summary = read_json(out / "train.json")
+    assert summary["expert"] is None
     assert summary["eval"]["normalized"] is None and summary["eval"]["references"] is None
+    # dagger needs that expert to label, so there it is an error, before --out is touched
+    line = assert_user_error(
+        train("dagger", workdir, "CartPole-v1", "--demos", folder, "--out", workdir / "dg-x")
+    )
+    assert "runs/gone" in line and not (workdir / "dg-x").exists()
 
 
 def test_train_bc_overwrite_replaces_the_run(demos: Path, workdir: Path) -> None:
@@ -152,7 +194,7 @@ def test_train_bc_overwrite_replaces_the_run(demos: Path, workdir: Path) -> None
     assert str(out) in line and "--overwrite" in line and "--resume" not in line
     ok(train("bc", workdir, *args, "--overwrite", "--set", "epochs=3", "--seed", "4"))
     summary = read_json(out / "train.json")
-    assert summary["bc"]["epochs"] == 3 and summary["seed"] == 4
+    assert summary["figures"]["bc"]["epochs"] == 3 and summary["seed"] == 4
     assert len(list((out / "runs").iterdir())) == 1  # the old run's logs went with it
     # a mistake found while checking the new run costs nothing of the saved one
     before = {p.relative_to(out): p.stat().st_mtime_ns for p in out.rglob("*")}
@@ -182,15 +224,18 @@ def test_train_dagger_uses_the_datasets_expert(demos: Path, workdir: Path) -> No
     assert summary["expert"] == "scripted:cartpole"
     assert read_json(out / "args.json")["expert"] is None  # taken from the dataset, not given
     assert summary["config"]["rounds"] == 1 and summary["config"]["bc"]["epochs"] == 5
-    assert [r["round"] for r in summary["rounds"]] == [0, 1]
-    assert summary["env_steps"] == summary["rounds"][1]["env_steps"] == 200
-    assert summary["rounds"][0]["pairs"] == 1500
-    assert summary["rounds"][1]["pairs"] == 1500 + 200  # DAgger aggregates the data
+    assert [r["round"] for r in summary["figures"]["rounds"]] == [0, 1]
+    assert summary["env_steps"] == summary["figures"]["rounds"][1]["env_steps"] == 200
+    assert summary["figures"]["rounds"][0]["pairs"] == 1500
+    assert summary["figures"]["rounds"][1]["pairs"] == 1500 + 200  # DAgger aggregates the data
     assert summary["eval"]["normalized"] is not None
 
     rounds = out / "rounds"
     for index in (0, 1):
-        assert read_json(rounds / f"round-{index:03d}" / "round.json") == summary["rounds"][index]
+        assert (
+            read_json(rounds / f"round-{index:03d}" / "round.json")
+            == summary["figures"]["rounds"][index]
+        )
     assert not (rounds / "round-000" / "data").exists()
     labeled = load_dataset(rounds / "round-001" / "data")
     assert labeled.n_steps == 200
@@ -229,7 +274,9 @@ def test_train_smile_writes_a_mixture(demos: Path, workdir: Path) -> None:
     assert config["weights"] == pytest.approx([0.5, 0.5])  # beta = 0.5, one round
     summary = read_json(out / "train.json")
     assert summary["expert"] == "scripted:cartpole"
-    assert summary["rounds"][1]["pairs"] == 200  # SMILe trains each round on its own labels
+    assert (
+        summary["figures"]["rounds"][1]["pairs"] == 200
+    )  # SMILe trains each round on its own labels
     policy = load_policy(out / "policy")
     assert isinstance(policy, MixturePolicy)
     actions = policy.act(cartpole_obs(), deterministic=True)
@@ -260,7 +307,9 @@ def test_train_dagger_resume_continues_and_matches_an_uninterrupted_run(
     assert sb["env_steps"] == sa["env_steps"] == 400
     assert sb["config"] == sa["config"] and sb["seed"] == sa["seed"] == 0
     for key in ("round", "pairs", "env_steps"):
-        assert [r.get(key) for r in sb["rounds"]] == [r.get(key) for r in sa["rounds"]]
+        assert [r.get(key) for r in sb["figures"]["rounds"]] == [
+            r.get(key) for r in sa["figures"]["rounds"]
+        ]
     assert sb["eval"]["mean_return"] == sa["eval"]["mean_return"]
 
     obs = cartpole_obs()
@@ -359,12 +408,15 @@ USER_ERRORS = {
         ["bc", "CartPole-v1", "--demos", "DEMOS", "--set", "loss=mse"],
         ["loss", "mse", "Discrete"],
     ),
-    "unknown algorithm for config": (["config", "sqil"], ["sqil", "bc, dagger, smile"]),
-    "resume on gail": (["gail", "CartPole-v1", "--demos", "DEMOS", "--resume"], ["gail run"]),
+    "unknown algorithm for config": (["config", "sqil"], ["sqil", "bc, dagger"]),
+    "resume on gail": (
+        ["gail", "CartPole-v1", "--demos", "DEMOS", "--resume"],
+        ["--resume", "train gail --help"],
+    ),
     "steps on bc": (["bc", "CartPole-v1", "--demos", "DEMOS", "--steps", "5"], ["--steps"]),
     "learner field on bc": (
         ["bc", "CartPole-v1", "--demos", "DEMOS", "--set", "learner.n_envs=2"],
-        ["learner", "gail, airl and gcl"],
+        ["learner", "airl, gail and gcl"],
     ),
     "unknown learner field": (
         ["gail", "CartPole-v1", "--demos", "DEMOS", "--set", "learner.nosuch=2"],
@@ -414,9 +466,9 @@ def test_train_adversarial_saves_policy_and_reward(algo: str, demos: Path, workd
     assert proc.stdout.startswith(f"{algo} on CartPole-v1: 1500 demonstrated steps, 1024 env steps")
     assert f"reward in {out / 'reward'}" in proc.stdout
     summary = read_json(out / "train.json")
-    assert summary["env_steps"] == 1024 and summary["learner"]["n_envs"] == 4
+    assert summary["env_steps"] == 1024 and summary["figures"]["learner"]["n_envs"] == 4
     assert summary["config"]["bc"]["epochs"] == 3
-    assert summary["learner"]["normalize_obs"] is True  # the built generator's default
+    assert summary["figures"]["learner"]["normalize_obs"] is True  # the built generator's default
     assert summary["eval"]["normalized"] is not None  # the dataset names its expert
     assert {p.name for p in out.iterdir()} == {
         "policy",
@@ -458,7 +510,7 @@ def test_expert_train_on_a_learned_reward(demos: Path, workdir: Path) -> None:
     )
     summary = read_json(expert / "train.json")
     assert summary["reward"] == str((out / "reward").resolve())
-    assert read_json(expert / "reward.json") == {"reward": summary["reward"]}
+    assert read_json(expert / "args.json")["reward"] == summary["reward"]  # for --resume
     line = assert_user_error(
         run_cli(
             "expert",

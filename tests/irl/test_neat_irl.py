@@ -31,7 +31,7 @@ SMALL = NEATIRLConfig(population_size=30, generations=8)
 
 
 def demos(goals, features, *, seed, length=2, n=4):
-    """Seed 002's demonstrations: ``n`` episodes of the optimal policy from random starts."""
+    """The self-driving IRL survey's demonstrations: ``n`` episodes of the optimal policy from random starts."""
     env = GridWorldEnv(
         GridWorldConfig(size=5, actions=5, goals=goals, features=features, horizon=length)
     )
@@ -169,7 +169,7 @@ def test_vectorised_values_match_neat_feed_forward_networks():
     assert len(checked) >= 5  # activations beyond the first were exercised
 
 
-# --- learning: seed 002's grids ------------------------------------------------------------------
+# --- learning: the self-driving IRL survey's grids ------------------------------------------------------------------
 
 
 def test_one_goal_from_four_demonstrations_of_length_two():
@@ -189,7 +189,7 @@ def test_two_goals_from_four_demonstrations_of_length_two():
     assert agreement_with_expert(env, result.policy) >= 0.9
     assert result.generations == NEATIRLConfig().generations
     assert result.best_fitness.shape == (result.generations,)
-    assert result.wall_time > 0 and result.nodes >= 1 and result.connections >= 1
+    assert result.train_s > 0 and result.nodes >= 1 and result.connections >= 1
 
 
 # --- determinism, saving, callbacks --------------------------------------------------------------

@@ -1,4 +1,4 @@
-"""``apprentice train maxent|deep-maxent|gcl|apprenticeship|neat-irl``, as subprocesses.
+"""``apprentice train maxent|deep-maxent|gcl|apprenticeship|neat-irl``.
 
 Budgets are small: these tests check what the commands write, load and refuse; how well each
 algorithm learns is tested in its own test file.
@@ -46,12 +46,12 @@ def test_maxent_writes_reward_policy_plots_and_evd(workdir: Path, grid_demos: Pa
     )
     assert "EVD" in proc.stdout
     summary = read_json(out / "train.json")
-    assert summary["evd"] <= 0.05 * summary["optimal_value"]
-    assert summary["evd_history"][0]["evd"] > summary["evd"]
+    assert summary["figures"]["evd"] <= 0.05 * summary["figures"]["optimal_value"]
+    assert summary["figures"]["evd_history"][0]["evd"] > summary["figures"]["evd"]
     assert summary["eval"]["normalized"] >= 0.9
     for name in ("reward.png", "curve.png"):
         assert (out / name).read_bytes()[:4] == b"\x89PNG"
-    assert read_json(workdir / "maxent.json")["evd"] == summary["evd"]
+    assert read_json(workdir / "maxent.json")["figures"]["evd"] == summary["figures"]["evd"]
     # the reward loads and trains any learner: here PPO, briefly, through expert train
     ok(
         run_cli(
@@ -77,7 +77,7 @@ def test_deep_maxent_over_coordinates(workdir: Path, grid_demos: Path) -> None:
         )
     )
     summary = read_json(out / "train.json")
-    assert summary["config"]["inputs"] == "coords" and summary["iterations"] == 100
+    assert summary["config"]["inputs"] == "coords" and summary["figures"]["iterations"] == 100
 
 
 def test_gcl_on_cartpole_runs_and_saves_its_reward(workdir: Path) -> None:
@@ -132,9 +132,9 @@ def test_apprenticeship_on_the_grid_matches_the_experts_features(
         )
     )
     summary = read_json(out / "train.json")
-    margins = summary["margins"]
+    margins = summary["figures"]["margins"]
     assert margins[-1] < 0.1 * margins[0]
-    assert summary["saved_policy"] == "stationary mixture"
+    assert summary["figures"]["saved_policy"] == "stationary mixture"
     assert summary["eval"]["normalized"] >= 0.9
     assert (out / "curve.png").is_file() and (out / "reward.png").is_file()
     from apprentice.nn import load_policy
@@ -162,7 +162,7 @@ def test_neat_irl_writes_values_reward_and_fitness_curve(workdir: Path) -> None:
         )
     )
     summary = read_json(out / "train.json")
-    assert summary["iterations"] == 15 and len(summary["best_fitness"]) == 15
-    assert summary["best_fitness"][-1] >= summary["best_fitness"][0]
-    assert 0.0 <= summary["expert_agreement"] <= 1.0
+    assert summary["figures"]["generations"] == 15 and len(summary["figures"]["best_fitness"]) == 15
+    assert summary["figures"]["best_fitness"][-1] >= summary["figures"]["best_fitness"][0]
+    assert 0.0 <= summary["figures"]["expert_agreement"] <= 1.0
     assert (out / "curve.png").is_file() and (out / "reward.png").is_file()

@@ -269,10 +269,10 @@ def test_apply_reward_fn_accepts_torch_and_rejects_wrong_shapes():
 
 
 def test_parse_overrides_types_optional_and_tuple_fields() -> None:
+    from apprentice.config import parse_overrides
     from apprentice.il import GAILConfig
     from apprentice.irl import DeepMaxEntConfig
     from apprentice.irl.neat_irl import NEATIRLConfig
-    from apprentice.rl.train import parse_overrides
 
     assert parse_overrides(DeepMaxEntConfig, ["discount=0.9", "hidden_sizes=16,8"]) == {
         "discount": 0.9,

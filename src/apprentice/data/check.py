@@ -14,6 +14,7 @@ import numpy as np
 from gymnasium import spaces
 
 from apprentice.data.dataset import dataset_path, metadata_from_raw, read_metadata
+from apprentice.data.values import nonfinite, outside, steps_text
 from apprentice.errors import DataError
 
 _FIELDS = ("observations", "actions", "rewards", "terminations", "truncations")
@@ -36,26 +37,6 @@ class Problem:
         return f"{self.where}: {self.field}: {self.message}"
 
 
-def _steps(mask: np.ndarray) -> str:
-    rows = np.flatnonzero(mask.reshape(len(mask), -1).any(axis=1)) if mask.ndim else np.array([])
-    shown = ", ".join(str(r) for r in rows[:5]) + (", ..." if len(rows) > 5 else "")
-    return f"{len(rows)} step(s) (at {shown})"
-
-
-def _outside(space: spaces.Space[Any], values: np.ndarray) -> np.ndarray | None:
-    """Boolean mask of values outside ``space``, or None when the space has no simple bounds."""
-    if isinstance(space, spaces.Box):
-        with np.errstate(invalid="ignore"):
-            return np.asarray((values < space.low) | (values > space.high))
-    if isinstance(space, spaces.Discrete):
-        return np.asarray((values < space.start) | (values >= space.start + space.n))
-    if isinstance(space, spaces.MultiDiscrete):
-        return np.asarray((values < space.start) | (values >= space.start + space.nvec))
-    if isinstance(space, spaces.MultiBinary):
-        return np.asarray((values != 0) & (values != 1))
-    return None
-
-
 def _check_values(
     where: str, name: str, values: np.ndarray, space: spaces.Space[Any], problems: list[Problem]
 ) -> None:
@@ -73,15 +54,13 @@ def _check_values(
             problems.append(
                 Problem(where, name, f"dtype {values.dtype}, the space says {space.dtype}")
             )
-    if values.dtype.kind in "fc":
-        bad = ~np.isfinite(values)
-        if bad.any():
-            problems.append(Problem(where, name, f"NaN or inf in {_steps(bad)}"))
-            values = np.where(bad, 0, values)
-    if values.dtype.kind in "biuf":
-        out = _outside(space, values)
-        if out is not None and out.any():
-            problems.append(Problem(where, name, f"outside {space} in {_steps(out)}"))
+    bad = nonfinite(values)
+    if bad is not None and bad.any():
+        problems.append(Problem(where, name, f"NaN or inf in {steps_text(bad)}"))
+        values = np.where(bad, 0, values)
+    out = outside(space, values)
+    if out is not None and out.any():
+        problems.append(Problem(where, name, f"outside {space} in {steps_text(out)}"))
 
 
 def check_dataset(id_or_path: str | os.PathLike[str]) -> list[Problem]:
@@ -166,10 +145,8 @@ def _check_episode(where: str, group: Any, meta: Any, problems: list[Problem]) -
     if rewards is not None:
         if rewards.shape != (n,):
             problems.append(Problem(where, "rewards", f"shape {rewards.shape}, expected ({n},)"))
-        elif rewards.dtype.kind in "fc" and not np.isfinite(rewards).all():
-            problems.append(
-                Problem(where, "rewards", f"NaN or inf in {_steps(~np.isfinite(rewards))}")
-            )
+        elif (bad := nonfinite(rewards)) is not None and bad.any():
+            problems.append(Problem(where, "rewards", f"NaN or inf in {steps_text(bad)}"))
     flags = {k: data[k] for k in ("terminations", "truncations") if k in data}
     for name, values in flags.items():
         if values.shape != (n,):
@@ -177,6 +154,8 @@ def _check_episode(where: str, group: Any, meta: Any, problems: list[Problem]) -
         elif values[:-1].astype(bool).any():
             problems.append(
                 Problem(
-                    where, name, f"True before the last step, in {_steps(values[:-1].astype(bool))}"
+                    where,
+                    name,
+                    f"True before the last step, in {steps_text(values[:-1].astype(bool))}",
                 )
             )

@@ -12,6 +12,7 @@ convention Gymnasium's vector envs use for batched infos.
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 import re
@@ -29,8 +30,9 @@ from gymnasium import spaces
 
 from apprentice._fs import replace_folder
 from apprentice.data.types import Trajectory, Transitions, flatten
+from apprentice.data.values import unusable
 from apprentice.envs import make
-from apprentice.errors import DataError, UserError
+from apprentice.errors import DataError, Note, UserError
 from apprentice.spaces import space_from_json
 
 FORMAT_VERSION = 1
@@ -166,6 +168,14 @@ class Dataset:
     def returns(self) -> np.ndarray:
         """Undiscounted return of each trajectory (raises if some have no rewards)."""
         return np.array([t.ret for t in self._trajectories], dtype=np.float64)
+
+    def fingerprint(self) -> dict[str, Any]:
+        """Episodes, steps and a SHA-256 of the observations and actions: to recognise a dataset."""
+        digest = hashlib.sha256()
+        for traj in self.trajectories:
+            digest.update(np.ascontiguousarray(traj.obs).tobytes())
+            digest.update(np.ascontiguousarray(traj.actions).tobytes())
+        return {"episodes": len(self), "steps": self.n_steps, "sha256": digest.hexdigest()}
 
     def return_stats(self) -> dict[str, float] | None:
         """Mean, std, min, max and median return, or ``None`` when rewards are missing or empty."""
@@ -337,6 +347,7 @@ def _infos_to_columns(infos: Sequence[Mapping[str, Any]], where: str) -> dict[st
             except ValueError as exc:
                 warnings.warn(
                     f"{where}: info key {key!r} not saved ({exc}); store arrays, numbers or strings",
+                    Note,
                     stacklevel=4,
                 )
                 continue
@@ -573,7 +584,12 @@ def metadata_from_raw(raw: Mapping[str, Any], file: Path) -> DatasetMetadata:
 
 
 def load_dataset(id_or_path: str | os.PathLike[str]) -> Dataset:
-    """Load a Minari dataset (written by apprentice or not) from a folder or by Minari id."""
+    """Load a Minari dataset (written by apprentice or not) from a folder or by Minari id.
+
+    Values no learner can train on are refused with a :class:`DataError` naming the episode and
+    field: NaN or inf in observations, actions or rewards, and discrete actions outside the
+    action space (``apprentice demos check`` lists every problem of a dataset).
+    """
     from minari.dataset.minari_storage import MinariStorage
 
     folder = dataset_path(id_or_path)
@@ -612,6 +628,17 @@ def load_dataset(id_or_path: str | os.PathLike[str]) -> Dataset:
             )
         except DataError as exc:
             raise DataError(f"{where}: {exc}; run `apprentice demos check {folder}`") from exc
+        for name, values, space in (
+            ("observations", traj.obs, None),
+            ("actions", traj.actions, meta.action_space),
+            ("rewards", traj.rewards, None),
+        ):
+            why = None if values is None else unusable(values, space)
+            if why is not None:
+                raise DataError(
+                    f"{where}: {name}: {why}; no learner can train on it (`apprentice demos "
+                    f"check {folder}` lists every problem)"
+                )
         trajectories.append(traj)
     try:
         return Dataset(trajectories, meta)

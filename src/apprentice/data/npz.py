@@ -15,6 +15,8 @@ from __future__ import annotations
 
 import os
 import warnings
+import zipfile
+import zlib
 from pathlib import Path
 from typing import Any
 
@@ -25,7 +27,7 @@ from gymnasium import spaces
 from apprentice.data.dataset import Dataset, dtype_matches
 from apprentice.data.types import Trajectory
 from apprentice.envs import make
-from apprentice.errors import DataError, UserError
+from apprentice.errors import DataError, Note, UserError
 
 REQUIRED_KEYS = ("obs", "actions", "rewards", "episode_returns", "episode_starts")
 EXTRA_KEYS = ("final_obs", "terminated", "truncated")
@@ -78,6 +80,7 @@ def _as_space_dtype(values: np.ndarray, space: gym.Space[Any], path: Path, key: 
         warnings.warn(
             f"{path}: key {key!r} cast from {values.dtype} to the space's {space.dtype}, "
             "which rounds some values",
+            Note,
             stacklevel=3,
         )
     return cast
@@ -110,8 +113,11 @@ def import_npz(
             data = {k: npz[k] for k in npz.files}
     except FileNotFoundError as exc:
         raise UserError(f"{path}: no such file") from exc
-    except (OSError, ValueError) as exc:
-        raise DataError(f"{path}: not a readable .npz file ({exc})") from exc
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile, zlib.error) as exc:
+        raise DataError(
+            f"{path}: not a readable .npz file ({exc}); give a file numpy.savez wrote, such as "
+            "stable-baselines' ExpertDataset"
+        ) from exc
     missing = [k for k in REQUIRED_KEYS if k not in data]
     if missing:
         raise DataError(
@@ -199,6 +205,7 @@ def import_npz(
             f"final observation ({dropped_steps} of {n} steps dropped"
             + (f", {dropped_episodes} one-step episodes dropped" if dropped_episodes else "")
             + ")",
+            Note,
             stacklevel=2,
         )
     if not trajectories:

@@ -3,13 +3,13 @@
 Importing :mod:`apprentice` registers them, so ``gymnasium.make("apprentice/SensorCar-v0")``
 works after ``import apprentice`` (or as ``gymnasium.make("apprentice.envs:apprentice/...")``).
 
-- ``apprentice/PursuitEvasion-v0``: the two-team pursuit game of seed 003
+- ``apprentice/PursuitEvasion-v0``: the two-team pursuit game of the pursuit-game thesis ("Learning to play collaborative-competitive games")
   (:mod:`apprentice.envs.pursuit`).
-- ``apprentice/SensorCar-v0``: the three-sensor car in a maze of seed 002
+- ``apprentice/SensorCar-v0``: the three-sensor car in a maze of the self-driving IRL survey
   (:mod:`apprentice.envs.sensor_car`).
 - ``apprentice/GridWorld-v0`` and ``apprentice/ObjectWorld-v0``: grid worlds with known
   dynamics, exposing a :class:`~apprentice.envs.tabular.TabularMDP` (:mod:`apprentice.envs.tabular`).
-- ``apprentice/LaneFollowing-v0`` and ``apprentice/LaneFollowingBinary-v0``: seed 004's lane
+- ``apprentice/LaneFollowing-v0`` and ``apprentice/LaneFollowingBinary-v0``: the Duckietown thesis's lane
   following from RGB and from road-thresholded camera images, on Gymnasium's CarRacing-v3
   (:func:`apprentice.envs.driving.lane_following`; needs the ``box2d`` extra).
 """

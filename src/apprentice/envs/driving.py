@@ -1,6 +1,6 @@
-"""Lane following on CarRacing-v3 (seed 004): preprocessing, controls, a pure-pursuit expert.
+"""Lane following on CarRacing-v3 (the Duckietown thesis): preprocessing, controls, a pure-pursuit expert.
 
-**Preprocessing.** Seed 004 downscales Duckietown's camera image to 60x80, crops away the part without road to
+**Preprocessing.** The Duckietown thesis downscales Duckietown's camera image to 60x80, crops away the part without road to
 40x80, optionally thresholds the lane markings in HSV to a binary image, and normalises to
 [0, 1]. The same steps here, each an observation wrapper over ``uint8`` RGB images ``(H, W, 3)``:
 
@@ -19,7 +19,7 @@ crop). CarRacing has no lane markings, so its threshold (:data:`CAR_RACING_ROAD`
 itself: grey, that is unsaturated and of middle value (the road is RGB 100-105 grey, HSV value
 0.39-0.41; grass is saturation 0.56, the white kerbs value 0.99, the car saturation 1).
 
-**Controls and the expert.** :class:`ThrottleSteering` gives seed 004's ``(throttle, steering)``
+**Controls and the expert.** :class:`ThrottleSteering` gives the Duckietown thesis's ``(throttle, steering)``
 actions; :class:`PurePursuit` drives by the track's geometry (:func:`centerline`,
 :func:`car_state`, read from the simulator, not the camera). The metrics of an episode are
 :mod:`apprentice.eval.driving`'s (``DrivingRecorder`` adds them to the last step's ``info``).
@@ -157,7 +157,7 @@ def preprocess(
     normalize: bool = True,
     stack: int = 1,
 ) -> gym.Env[Any, Any]:
-    """Seed 004's pipeline: crop, resize, optional HSV threshold, normalise, optional stack.
+    """The Duckietown thesis's pipeline: crop, resize, optional HSV threshold, normalise, optional stack.
 
     The defaults are CarRacing-v3's (see the module docs); ``threshold=CAR_RACING_ROAD`` gives
     the binary road mask. Cropping comes first, so the dashboard never blends into the view.
@@ -253,7 +253,7 @@ def lap_length(centerline: np.ndarray) -> float:
 
 
 class ThrottleSteering(gym.ActionWrapper[Any, np.ndarray, np.ndarray]):
-    """Seed 004's controls: ``(throttle in [0, 1], steering in [-1, 1])``, -1 full left.
+    """The Duckietown thesis's controls: ``(throttle in [0, 1], steering in [-1, 1])``, -1 full left.
 
     Mapped onto CarRacing's ``(steer, gas, brake)`` as ``(steering, throttle, 0)``.
     """
@@ -315,12 +315,12 @@ def centerline(env: gym.Env[Any, Any]) -> np.ndarray:
 
 @dataclass(frozen=True, kw_only=True)
 class PurePursuit:
-    """A pure-pursuit driver that reads the track geometry (seed 004's expert).
+    """A pure-pursuit driver that reads the track geometry (the Duckietown thesis's expert).
 
     It aims at the point ``lookahead`` ahead of its projection on the centre line: the
     steering is ``-gain * angle`` to that point (positive angles to the left). It drives at
     ``fast`` on straights and ``slow`` where the centre line bends by more than ``bend`` radians
-    over the next ``4 * lookahead`` (seed 004 slowed its expert in corners), with throttle
+    over the next ``4 * lookahead`` (the Duckietown thesis slowed its expert in corners), with throttle
     ``kv * (target - speed)`` and no brake.
     """
 
@@ -413,7 +413,7 @@ class OffRoadEnd(gym.Wrapper[Any, Any, Any, Any]):
     """Terminate the episode once the car has been off the road for ``seconds`` on end.
 
     CarRacing itself only ends an episode when the car leaves the playfield; Duckietown, whose
-    metrics seed 004 reports, ends it when the car leaves the road, which is what makes survival
+    metrics the Duckietown thesis reports, ends it when the car leaves the road, which is what makes survival
     time a measure. ``info["off_road"]`` says whether no wheel touches the road.
     """
 
@@ -456,13 +456,13 @@ def lane_following(
     off_road_seconds: float = 1.0,
     render_mode: str | None = None,
 ) -> gym.Env[Any, Any]:
-    """``apprentice/LaneFollowing-v0``: seed 004's task on CarRacing-v3, camera to controls.
+    """``apprentice/LaneFollowing-v0``: the Duckietown thesis's task on CarRacing-v3, camera to controls.
 
     CarRacing-v3 at 50 FPS on tracks drawn by :class:`TrackSeeds` from the ``tracks`` pool
     (``train`` or the held-out ``eval``), with :class:`ThrottleSteering` controls and
     :func:`preprocess`'s pipeline: the dashboard cropped, resized to ``size``, the road
     thresholded to a binary image if ``threshold``, ``stack`` frames as channels. Episodes last
-    ``seconds`` (seed 004's evaluation episodes: 15 s) and end early once the car has been off
+    ``seconds`` (the Duckietown thesis's evaluation episodes: 15 s) and end early once the car has been off
     the road for ``off_road_seconds`` (:class:`OffRoadEnd`), as Duckietown's end when it leaves
     the road.
 

@@ -1,6 +1,6 @@
-"""Highway driving on highway-env (seed 002's merge): an IDM/MOBIL expert, features and metrics.
+"""Highway driving on highway-env (the self-driving IRL survey's merge): an IDM/MOBIL expert, features and metrics.
 
-Seed 002 motivates inverse RL with a car merging onto a congested road. highway-env's
+The self-driving IRL survey motivates inverse RL with a car merging onto a congested road. highway-env's
 ``merge-v0`` is that scene seen from the main road: the ego vehicle drives the highway's two
 lanes (``a -> b -> c -> d``) past an access ramp (``j -> k -> b``, then the acceleration lane
 ``b -> c`` lane 2, which ends at an obstacle) from which a car merges, in traffic that keeps to

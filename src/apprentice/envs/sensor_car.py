@@ -1,4 +1,4 @@
-"""The three-sensor car in a maze of seed 002: ``apprentice/SensorCar-v0``.
+"""The three-sensor car in a maze of the self-driving IRL survey: ``apprentice/SensorCar-v0``.
 
 A car (a small circle) drives through a walled arena with moving obstacles. It always moves
 forward by ``speed`` each step; the action only chooses whether it first turns:
@@ -46,7 +46,7 @@ Dynamics of one step: every obstacle moves by its velocity and bounces off any w
 overlaps (its velocity is reflected about the contact normal and it is pushed back out;
 obstacles pass through one another); then the car turns and moves; then the sensors read. The
 car crashes when its circle overlaps a wall or an obstacle: the episode terminates, with the
-crash flag 1 in the returned observation. The start is fixed (seed 002's IRL needs the same
+crash flag 1 in the returned observation. The start is fixed (IRL in the self-driving IRL survey needs the same
 start state every episode) unless ``random_start`` jitters it with the seeded ``np_random``.
 
 The reward is linear in the features of the new observation, ``r = w . phi(s')`` with
@@ -141,7 +141,7 @@ DEFAULT_OBSTACLES: tuple[Obstacle, ...] = (
 """The default obstacles: two brown ones moving diagonally, and a red pillar standing still."""
 
 DEFAULT_REWARD_WEIGHTS = (0.1, 0.2, 0.1, 0.05, -0.05, -0.1, -0.2, -0.9)
-"""Default ``w`` (norm 0.96, within seed 002's ``||w|| <= 1``): reward open distance on each
+"""Default ``w`` (norm 0.96, within the self-driving IRL survey's ``||w|| <= 1``): reward open distance on each
 sensor (the front most) and seeing black; penalise seeing walls and obstacles (moving brown
 ones more than walls, red pillars most); penalise the crash strongly."""
 
@@ -232,11 +232,11 @@ class SensorCarConfig:
 
     reward_weights: tuple[float, ...] = DEFAULT_REWARD_WEIGHTS
     """``w``, 8 numbers: the reward is ``w . phi`` of the new observation (see :data:`FEATURES`).
-    Seed 002's apprenticeship learning assumes ``||w|| <= 1``; this is not enforced."""
+    The self-driving IRL survey's apprenticeship learning assumes ``||w|| <= 1``; this is not enforced."""
 
     random_start: bool = False
     """Jitter the car's start and the obstacles' phases at every reset (with the env's seeded
-    ``np_random``); off by default, as seed 002 needs a fixed start state."""
+    ``np_random``); off by default, as the self-driving IRL survey needs a fixed start state."""
 
     start_jitter: float = 20.0
     """With ``random_start``: the start's x and y move by up to this much (uniformly)."""
@@ -425,7 +425,7 @@ def cast_rays(
 
 
 class SensorCarEnv(gym.Env[np.ndarray, np.int64]):
-    """The three-sensor car of seed 002 (see the module docstring for the rules).
+    """The three-sensor car of the self-driving IRL survey (see the module docstring for the rules).
 
     Args:
         config: the arena, car and reward; the default layout when omitted.
@@ -635,7 +635,7 @@ class SensorCarEnv(gym.Env[np.ndarray, np.int64]):
     # -- rendering ----------------------------------------------------------------------------
 
     def render(self) -> np.ndarray | None:
-        """Draw the arena as seed 002's figure does.
+        """Draw the arena as the self-driving IRL survey's figure does.
 
         Walls and obstacles in their colours, the car green with a blue heading line, white
         dots where the sensor rays end.

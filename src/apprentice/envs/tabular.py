@@ -148,7 +148,7 @@ def _cell(cell: Any, size: int, what: str) -> tuple[int, int]:
 
 @dataclass(frozen=True, kw_only=True)
 class GridWorldConfig:
-    """A grid world with rewarding goal cells (seed 002's three corners by default)."""
+    """A grid world with rewarding goal cells (the self-driving IRL survey's three corners by default)."""
 
     size: int = 5
     """Cells per side."""
@@ -157,7 +157,7 @@ class GridWorldConfig:
     slip: float = 0.0
     """Probability that the action is replaced by a uniformly random one."""
     goals: tuple[tuple[int, int], ...] | None = None
-    """Rewarding cells (row, col); None: top right, bottom right and bottom left (seed 002)."""
+    """Rewarding cells (row, col); None: top right, bottom right and bottom left (the self-driving IRL survey)."""
     goal_reward: float = 1.0
     """Reward of a step taken from a goal cell."""
     step_reward: float = 0.0
@@ -431,3 +431,14 @@ def tabular_mdp(env: Any) -> TabularMDP:
             "runs on apprentice/GridWorld-v0, apprentice/ObjectWorld-v0 or an env exposing one"
         )
     return mdp
+
+
+def mdp_of(env_id: str) -> TabularMDP:
+    """The :class:`TabularMDP` of env ``env_id`` (made, read and closed), or a clear error."""
+    from apprentice.envs import make
+
+    env = make(env_id)
+    try:
+        return tabular_mdp(env)
+    finally:
+        env.close()

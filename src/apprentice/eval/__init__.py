@@ -1,5 +1,7 @@
 """Evaluation of policies: metrics, loops and reports."""
 
+from collections.abc import Mapping
+
 from apprentice.eval.evaluate import (
     EvalResult,
     References,
@@ -9,7 +11,16 @@ from apprentice.eval.evaluate import (
     summarize,
 )
 
+METRICS: Mapping[str, str] = {
+    "returns": "returns, lengths, success rate, expert-normalized score",
+    "driving": "Duckietown lane following's survival time, distance, lateral deviation and "
+    "time off the road, medians over episodes; CarRacing",
+    "highway": "collision rate, mean speed, merge success; highway-env",
+}
+"""The sets of metrics an evaluation reports (``apprentice eval --metrics``)."""
+
 __all__ = [
+    "METRICS",
     "EvalResult",
     "References",
     "evaluate",

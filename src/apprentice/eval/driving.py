@@ -1,4 +1,4 @@
-"""Driving metrics of seed 004 (the AI Driving Olympics' lane-following scores), on any track.
+"""Driving metrics of the Duckietown thesis (the AI Driving Olympics' lane-following scores), on any track.
 
 Each episode is the car's positions ``(T + 1, 2)`` (the start, then after each of its ``T``
 steps) and whether each one is on the drivable surface;
@@ -15,7 +15,7 @@ Per episode:
 - **lateral deviation**: the mean distance from the centre line over the steps;
 - **major infractions**: seconds spent off the drivable surface.
 
-Seed 004 reports the median of each over 5 episodes: :func:`summarize_driving`.
+The Duckietown thesis reports the median of each over 5 episodes: :func:`summarize_driving`.
 """
 
 from __future__ import annotations
@@ -103,7 +103,7 @@ def driving_metrics(
 
 
 def summarize_driving(episodes: Sequence[DrivingMetrics]) -> DrivingMetrics:
-    """The median of each metric over ``episodes`` (seed 004 reports medians over 5)."""
+    """The median of each metric over ``episodes`` (the Duckietown thesis reports medians over 5)."""
     if not episodes:
         raise UserError("summarize_driving: no episodes")
     return DrivingMetrics(
@@ -185,7 +185,7 @@ def drive(
     """Drive ``episodes`` episodes of ``policy`` in ``env_id`` and measure each.
 
     ``env_kwargs`` go to ``gymnasium.make`` (``tracks="eval"`` drives
-    ``apprentice/LaneFollowing-v0``'s held-out tracks). Seed 004's figures are
+    ``apprentice/LaneFollowing-v0``'s held-out tracks). The Duckietown thesis's figures are
     ``summarize_driving([e.metrics for e in drive(...)])`` over 5 episodes.
     """
     from apprentice.eval.evaluate import recorded

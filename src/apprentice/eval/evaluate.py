@@ -192,8 +192,12 @@ def measure_references(
     n_episodes: int = 20,
     *,
     seed: int | None = 0,
+    deterministic: bool = False,
 ) -> References:
-    """Mean returns of a uniformly random policy and of ``expert`` in ``env``."""
+    """Mean returns of a uniformly random policy and of ``expert`` in ``env``.
+
+    ``deterministic``: the expert takes its most likely actions (the random policy samples).
+    """
     from apprentice.nn.policy import RandomPolicy
 
     if isinstance(env, VectorEnv):
@@ -201,5 +205,5 @@ def measure_references(
     else:
         obs_space, act_space = env.observation_space, env.action_space
     random = evaluate(RandomPolicy(obs_space, act_space, seed=seed), env, n_episodes, seed=seed)
-    expert_result = evaluate(expert, env, n_episodes, seed=seed)
+    expert_result = evaluate(expert, env, n_episodes, seed=seed, deterministic=deterministic)
     return References(random=random.mean_return, expert=expert_result.mean_return)

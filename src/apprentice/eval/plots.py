@@ -1,7 +1,7 @@
 """Figures, written as PNG: IRL grid maps and learning curves, driven paths over tracks.
 
-Grid maps are seed 002's reward and value maps, with the policy as arrows; curves show the EVD,
-the margin ``t^(i)`` or the fitness per iteration; driven paths are seed 004's Figure 28.
+Grid maps are the self-driving IRL survey's reward and value maps, with the policy as arrows; curves show the EVD,
+the margin ``t^(i)`` or the fitness per iteration; driven paths are the Duckietown thesis's Figure 28.
 
 Matplotlib runs on its file-only ``Agg`` backend here, so no display is needed.
 """
@@ -113,7 +113,7 @@ def curve(
 
 
 def driven_paths(episodes: Sequence[Any], path: str | os.PathLike[str], *, title: str = "") -> Path:
-    """Seed 004's Figure 28: each episode's path drawn over its track, one panel per episode.
+    """The Duckietown thesis's Figure 28: each episode's path drawn over its track, one panel per episode.
 
     ``episodes`` are :class:`~apprentice.eval.driving.DrivenEpisode` (``path``, ``track``,
     ``metrics``); the road is grey (its centre line dashed), the path blue from the green dot to the red cross.

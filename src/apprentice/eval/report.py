@@ -1,12 +1,9 @@
-"""Result tables for people (rich) and for scripts (JSON)."""
+"""Result tables for people (rich)."""
 
 from __future__ import annotations
 
-import json
 import math
-import os
 from collections.abc import Mapping, Sequence
-from pathlib import Path
 from typing import Any
 
 from rich.table import Table
@@ -33,11 +30,3 @@ def table(rows: Sequence[Mapping[str, Any]], title: str | None = None) -> Table:
     for row in rows:
         out.add_row(*(_cell(row.get(name)) for name in columns))
     return out
-
-
-def write_json(data: Any, path: str | os.PathLike[str]) -> Path:
-    """Write ``data`` as indented JSON (creating parent folders)."""
-    file = Path(path)
-    file.parent.mkdir(parents=True, exist_ok=True)
-    file.write_text(json.dumps(data, indent=2) + "\n")
-    return file

@@ -7,6 +7,7 @@ from typing import Any
 
 import gymnasium as gym
 
+from apprentice.errors import UserError
 from apprentice.experts.scripted import SCRIPTED, ScriptedPolicy, scripted_expert
 from apprentice.nn.policy import Policy, RandomPolicy, load_policy
 
@@ -23,28 +24,19 @@ def resolve_expert(
     """The policy named by ``spec``: random, scripted:NAME, human, a policy folder or a run.
 
     ``human`` is a person answering at the keyboard (:class:`~apprentice.experts.human.
-    KeyboardExpert`); a run is a folder ``apprentice expert train`` wrote. The policy is checked
-    against the environment's spaces.
+    KeyboardExpert`); a run is a folder ``apprentice expert train`` or ``train`` wrote. The
+    policy is checked against the environment's spaces.
     """
-    from apprentice.errors import UserError
-
     text = os.fspath(spec)
     if text == "human":
-        from apprentice.experts.human import KeyboardExpert
+        from apprentice.experts.human import KeyboardExpert  # torch: only when a person labels
 
         return KeyboardExpert(observation_space, action_space)
     if text == "random":
         return RandomPolicy(observation_space, action_space, seed=seed)
     if text.startswith("scripted:"):
         return scripted_expert(text.split(":", 1)[1], observation_space, action_space)
-    from pathlib import Path
-
-    if (
-        not (Path(text) / "config.json").is_file()
-        and (Path(text) / "policy" / "config.json").is_file()
-    ):
-        text = str(Path(text) / "policy")  # the folder `apprentice expert train --out` writes
-    policy = load_policy(text)
+    policy = load_policy(text)  # a policy folder, or a run folder holding one
     if (
         policy.action_space != action_space
         or policy.observation_space.shape != observation_space.shape

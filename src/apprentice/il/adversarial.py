@@ -2,12 +2,12 @@
 
 A discriminator learns to tell the expert's transitions from the generator's, and its judgement
 is the reward of the generator, any on-policy :class:`~apprentice.rl.learner.Learner` driven
-through its ``reward_fn`` (PPO by default, TRPO as in the GAIL paper and seed 003). Each
+through its ``reward_fn`` (PPO by default, TRPO as in the GAIL paper and the pursuit-game thesis). Each
 generator rollout first trains the discriminator (``disc_updates`` Adam steps, each on a
 minibatch of expert transitions against one of the rollout's and, with ``replay_size``, earlier
-rollouts' transitions: seed 004's replay buffer), then is rewarded by it. The entropy bonus is
+rollouts' transitions: the Duckietown thesis's replay buffer), then is rewarded by it. The entropy bonus is
 the causal-entropy weight lambda (``entropy_weight`` overrides the learner's ``ent_coef``). With
-``bc``, the policy is first cloned from the demonstrations (seed 004's warm start).
+``bc``, the policy is first cloned from the demonstrations (the Duckietown thesis's warm start).
 
 :class:`Adversarial` holds that loop; :class:`~apprentice.il.gail.GAIL` and
 :class:`~apprentice.il.airl.AIRL` say what the discriminator reads and how it scores a
@@ -29,24 +29,31 @@ from __future__ import annotations
 import dataclasses
 import time
 from abc import ABC, abstractmethod
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, ClassVar
 
 import gymnasium as gym
 import numpy as np
 import torch
 from gymnasium.vector import VectorEnv
 
+from apprentice import registry
+from apprentice.config import check_fields
 from apprentice.data.dataset import Dataset
+from apprentice.envs import make_vec
 from apprentice.errors import UserError
-from apprentice.il.bc import BCConfig, warm_start
+from apprentice.il.bc import BCConfig, check_bc, warm_start
+from apprentice.nn.networks import check_network_fields
 from apprentice.nn.policy import Policy
+from apprentice.registry import Kind, Task, Trained
 from apprentice.rewards.discriminator import REWARD_FORMS, Discriminator, discriminator_loss
 from apprentice.rewards.learned import LearnedReward
-from apprentice.rl.common import check_fields, check_network_fields, check_spaces
+from apprentice.rl.common import check_spaces
 from apprentice.rl.learner import Callback, Learner
 
-GENERATORS = ("ppo", "trpo", "a2c", "acktr")
+DEFAULT_STEPS = 300_000
+"""Generator env steps of a run when none are given."""
 
 Rows = dict[str, torch.Tensor]
 """A batch of transitions as the discriminator reads them: tensors with one row per transition
@@ -56,6 +63,8 @@ with ``absorbing`` flags and ``weight``, in proportion to which the discriminato
 @dataclass(frozen=True, kw_only=True)
 class AdversarialConfig:
     """Settings GAIL and AIRL share; the generator's own settings are its learner's config."""
+
+    kind: ClassVar[Kind] = "imitation"
 
     reward: str = "positive"
     """Reward form (see :mod:`apprentice.rewards.discriminator`): positive, logit or negative."""
@@ -77,7 +86,7 @@ class AdversarialConfig:
 
     replay_size: int = 4096
     """Generator transitions kept from earlier rollouts for the discriminator (0: this one's);
-    seed 004's replay buffer. It steadies the game once the learner looks like the expert."""
+    the Duckietown thesis's replay buffer. It steadies the game once the learner looks like the expert."""
 
     state_only: bool = False
     """Read states without actions (what this means is the algorithm's; see its docs)."""
@@ -90,8 +99,9 @@ class AdversarialConfig:
     """Causal-entropy weight lambda: replaces the generator's ``ent_coef`` (None keeps it)."""
 
     generator: str = "ppo"
-    """The learner built when none is given: ppo, trpo, a2c or acktr (its defaults; it
-    normalises vector observations when ``normalize_obs``)."""
+    """The learner built when none is given, an on-policy one (``apprentice expert config
+    --help`` lists them); its defaults, normalising vector observations when
+    ``normalize_obs``."""
 
     bc: BCConfig | None = None
     """Warm-start the policy with behaviour cloning on the demonstrations (None: no warm start)."""
@@ -108,9 +118,10 @@ class AdversarialConfig:
             raise UserError(
                 f"{name}.reward: {self.reward!r} is not one of {', '.join(REWARD_FORMS)}"
             )
-        if self.generator not in GENERATORS:
+        generators = [a.name for a in registry.algorithms("learner") if a.on_policy]
+        if self.generator not in generators:
             raise UserError(
-                f"{name}.generator: {self.generator!r} is not one of {', '.join(GENERATORS)}"
+                f"{name}.generator: {self.generator!r} is not one of {', '.join(generators)}"
             )
         check_network_fields(self)
         check_fields(
@@ -150,9 +161,7 @@ def build_generator(
     velocity is ~100x smaller than its position, and a policy that sees it unscaled never
     learns to swing.
     """
-    from apprentice.rl.train import learner_class
-
-    cls = learner_class(config.generator)
+    cls = registry.learner(config.generator)
     gen_config = cls.config_class()
     vector = isinstance(observation_space, gym.spaces.Box) and len(observation_space.shape) == 1
     if config.normalize_obs and vector and hasattr(gen_config, "normalize_obs"):
@@ -422,3 +431,46 @@ class Adversarial(ABC):
             env_steps=run.learner.env_steps,
             train_s=time.perf_counter() - start,
         )
+
+
+def check(config: AdversarialConfig, env_id: str, demos: Dataset) -> None:
+    """The run contract's ``check``: a BC warm start's settings fit the demonstrations."""
+    if config.bc is not None:
+        check_bc(config.bc, demos.metadata)
+
+
+def trainer(cls: type[Adversarial]) -> Callable[[AdversarialConfig, Task], Trained]:
+    """The run contract's ``make(config, task)`` for the adversarial algorithm ``cls``.
+
+    The generator is ``task.learner`` (built by :func:`build_generator` when None), stepping
+    its own ``n_envs`` copies of the task's env for ``task.steps`` (default
+    :data:`DEFAULT_STEPS`).
+    """
+
+    def train(config: AdversarialConfig, task: Task) -> Trained:
+        obs_space = task.demos.metadata.observation_space
+        learner = task.learner or build_generator(config, task.seed, obs_space)
+        log_dir = None if task.log is None or task.log.log_dir is None else str(task.log.log_dir)
+        env = make_vec(task.env_id, int(getattr(learner.config, "n_envs", 1)))
+        try:
+            result = cls.train(
+                env,
+                task.demos,
+                task.steps or DEFAULT_STEPS,
+                config,
+                learner=learner,
+                seed=task.seed,
+                log_dir=log_dir,
+                progress=task.progress,
+            )
+        finally:
+            env.close()
+        return Trained(
+            policy=result.policy,
+            reward=result.reward,
+            env_steps=result.env_steps,
+            figures={"learner": {"algo": learner.algo, **dataclasses.asdict(learner.config)}},
+            headline=f"{result.env_steps} env steps",
+        )
+
+    return train

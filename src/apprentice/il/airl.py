@@ -24,13 +24,23 @@ For Box actions, ``log pi`` is read at the actions the env received (clipped to 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import ClassVar
 
 import torch
 from torch import nn
 
 from apprentice.errors import UserError
-from apprentice.il.adversarial import Adversarial, AdversarialConfig, Rows
+from apprentice.il.adversarial import (
+    DEFAULT_STEPS,
+    Adversarial,
+    AdversarialConfig,
+    Rows,
+    build_generator,
+    check,
+    trainer,
+)
 from apprentice.nn.torch_policy import TorchPolicy
+from apprentice.registry import register
 from apprentice.rewards.discriminator import Discriminator
 from apprentice.rewards.learned import LearnedReward
 
@@ -38,6 +48,8 @@ from apprentice.rewards.learned import LearnedReward
 @dataclass(frozen=True, kw_only=True)
 class AIRLConfig(AdversarialConfig):
     """AIRL settings (the shared ones are :class:`~apprentice.il.adversarial.AdversarialConfig`'s)."""
+
+    algo: ClassVar[str] = "airl"
 
     reward: str = "positive"
     """Reward form of ``z = f - log pi``: positive (steadier in our CartPole runs), logit (the
@@ -59,7 +71,6 @@ class AIRL(Adversarial):
     """Adversarial inverse RL on ``demos`` (see the module docs and :class:`Adversarial`)."""
 
     config_class = AIRLConfig
-    name = "airl"
     config: AIRLConfig
 
     def _build(self) -> nn.Module:
@@ -89,9 +100,20 @@ class AIRL(Adversarial):
     def learned_reward(self) -> LearnedReward:
         """``g - z_abs``: the reward, measured from the absorbing state's."""
         return LearnedReward(
-            self.nets.g, form="logit", offset=float(self.z_abs.detach()), source="airl"
+            self.nets.g, form="logit", offset=float(self.z_abs.detach()), source=self.config.algo
         )
 
 
 airl = AIRL.train
 """Run AIRL for ``total_steps`` generator env steps (see :meth:`Adversarial.train`)."""
+
+
+register(
+    AIRLConfig,
+    make=trainer(AIRL),
+    summary="AIRL (Fu et al. 2018): adversarial inverse RL; its reward g(s) lands in OUT/reward, "
+    "ready for `apprentice expert train ENV --reward OUT/reward`.",
+    check=check,
+    learner=build_generator,
+    learner_steps=DEFAULT_STEPS,
+)

@@ -1,4 +1,4 @@
-"""Behaviour cloning: supervised learning of the demonstrator's actions (seeds 000, 002, 004).
+"""Behaviour cloning: supervised learning of the demonstrator's actions (the GAIL paper, the self-driving IRL survey, the Duckietown thesis).
 
 The loss on a batch of ``B`` state-action pairs, with ``theta`` the policy's parameters:
 
@@ -14,7 +14,7 @@ The loss on a batch of ``B`` state-action pairs, with ``theta`` the policy's par
   fitting it is set to the per-dimension root-mean-square residual on the training pairs, its
   maximum-likelihood value given the means, so sampled actions spread as the demonstrator's did.
 
-Training is seed 004's recipe: the pairs are shuffled and split into training and validation
+Training is the Duckietown thesis's recipe: the pairs are shuffled and split into training and validation
 parts (by steps, so that even one demonstration can be split), Adam on minibatches, and early
 stopping: when the validation loss (the data term of ``L``) has not improved for ``patience``
 epochs, training stops and the weights of the best epoch are restored.
@@ -26,21 +26,23 @@ import contextlib
 import time
 from collections.abc import Callable, Iterator
 from dataclasses import asdict, dataclass
-from typing import Any
+from typing import Any, ClassVar
 
 import gymnasium as gym
 import numpy as np
 import torch
 from gymnasium import spaces
 
+from apprentice.config import check_fields
 from apprentice.data.dataset import Dataset
 from apprentice.data.types import Transitions
 from apprentice.errors import UserError
 from apprentice.nn.heads import GaussianHead
-from apprentice.nn.networks import named_architecture
+from apprentice.nn.networks import check_network_fields, named_architecture
 from apprentice.nn.torch_policy import TorchPolicy
 from apprentice.progress import Progress
-from apprentice.rl.common import FlatParams, check_fields, check_network_fields
+from apprentice.registry import Kind, Task, Trained, register
+from apprentice.rl.common import FlatParams
 from apprentice.rl.learner import auto_threads, torch_threads
 from apprentice.runlog import RunLog
 
@@ -56,18 +58,21 @@ randomness from ``generator``. Applied to training batches only, never to valida
 class BCConfig:
     """Behaviour cloning settings.
 
-    The recipe is seed 004's, but its step size, batch and patience (1e-4, 32, 20) were chosen
+    The recipe is the Duckietown thesis's, but its step size, batch and patience (1e-4, 32, 20) were chosen
     for tens of thousands of camera frames. The defaults here are tuned on classic-control
     demonstrations (hundreds to thousands of pairs, ``benchmarks/bc_dagger.py``); set seed
     004's for large image datasets.
     """
+
+    algo: ClassVar[str] = "bc"
+    kind: ClassVar[Kind] = "imitation"
 
     loss: str = "auto"
     """``auto`` (``nll`` for Discrete/MultiDiscrete actions, ``mse`` for Box), ``nll`` or ``mse``."""
 
     network: str = "auto"
     """``auto`` (an MLP for vectors, a CNN for images), ``mlp``, ``cnn`` (Nature CNN),
-    ``small-cnn`` (seed 004's lane-following CNN) or ``pilotnet`` (seed 002's steering network)."""
+    ``small-cnn`` (the Duckietown thesis's lane-following CNN) or ``pilotnet`` (the self-driving IRL survey's steering network)."""
 
     hidden_sizes: tuple[int, ...] = (64, 64)
     """Hidden layer widths of the MLP."""
@@ -80,20 +85,20 @@ class BCConfig:
     policy); images are scaled to [0, 1] instead and ignore this."""
 
     learning_rate: float = 3e-3
-    """Adam step size (seed 004: 1e-4, on 32k to 98k camera frames)."""
+    """Adam step size (the Duckietown thesis: 1e-4, on 32k to 98k camera frames)."""
 
     batch_size: int = 64
-    """Pairs per gradient step (seed 004: 32)."""
+    """Pairs per gradient step (the Duckietown thesis: 32)."""
 
     epochs: int = 200
     """Most passes over the training pairs."""
 
     patience: int = 10
-    """Stop after this many epochs without a better validation loss (seed 004: 20); 0 never
+    """Stop after this many epochs without a better validation loss (the Duckietown thesis: 20); 0 never
     stops early."""
 
     val_fraction: float = 0.2
-    """Share of the pairs held out for validation (seed 004: 20%); 0 trains on all for ``epochs``."""
+    """Share of the pairs held out for validation (the Duckietown thesis: 20%); 0 trains on all for ``epochs``."""
 
     ent_weight: float = 0.0
     """Weight of the entropy bonus (``nll`` only)."""
@@ -123,6 +128,19 @@ class BCConfig:
             raise UserError(
                 "BCConfig.ent_weight applies to the likelihood loss; set loss='nll' or ent_weight=0"
             )
+
+
+IMAGE_PRESET = ("learning_rate=1e-3", "batch_size=64", "epochs=15", "patience=3")
+"""BC on ~10k camera frames (``--preset lane-following``): the Duckietown lane-following
+thesis's recipe with a larger step (1e-3, batch 64, 15 epochs, patience 3). It leaves the network
+to ``auto`` (the Nature CNN), which drove RGB images best in ``benchmarks/lane_following.py``;
+the thesis's ``small-cnn`` drove the thresholded ones as well (``--set network=small-cnn``)."""
+
+
+def check_bc(config: BCConfig, metadata: Any) -> None:
+    """Errors BC would hit later on demonstrations with this ``metadata``: loss, network."""
+    resolve_loss(config.loss, metadata.action_space)
+    named_architecture(metadata.observation_space, config.network)
 
 
 def fit_threads(config: BCConfig, observation_space: gym.Space[Any]) -> int:
@@ -443,3 +461,22 @@ def _pairs(data: Dataset | Transitions, policy: TorchPolicy) -> tuple[np.ndarray
             f"BC: observations of shape {data.obs.shape[1:]}, the policy expects {obs_shape}"
         )
     return data.obs, data.actions
+
+
+def train(config: BCConfig, task: Task) -> Trained:
+    """The run contract's ``make``: clone the task's demonstrations."""
+    meta = task.demos.metadata
+    bc = BC(meta.observation_space, meta.action_space, config, seed=task.seed)
+    report = bc.fit(task.demos, log=task.log, progress=task.progress)
+    return Trained(
+        policy=bc.policy, figures={"bc": report.to_dict()}, headline=f"{report.epochs} epochs"
+    )
+
+
+register(
+    BCConfig,
+    make=train,
+    summary="Behaviour cloning: supervised learning of the demonstrated actions.",
+    check=lambda config, env_id, demos: check_bc(config, demos.metadata),
+    presets={"lane-following": IMAGE_PRESET},
+)

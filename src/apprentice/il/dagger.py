@@ -20,18 +20,19 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 import gymnasium as gym
 from gymnasium.vector import VectorEnv
 
+from apprentice.config import check_fields
 from apprentice.data.dataset import Dataset, concatenate
 from apprentice.errors import UserError
-from apprentice.il.bc import BC, BCConfig, BCReport
-from apprentice.il.interactive import InteractiveResult, RoundCallback, run_rounds
+from apprentice.il.bc import BC, IMAGE_PRESET, BCConfig, BCReport, check_bc
+from apprentice.il.interactive import InteractiveResult, RoundCallback, run_rounds, trainer
 from apprentice.nn.policy import Policy
 from apprentice.nn.torch_policy import TorchPolicy
-from apprentice.rl.common import check_fields
+from apprentice.registry import Kind, register
 from apprentice.runlog import RunLog
 
 BETA_SCHEDULES = ("constant", "linear", "exponential")
@@ -40,6 +41,9 @@ BETA_SCHEDULES = ("constant", "linear", "exponential")
 @dataclass(frozen=True, kw_only=True)
 class DAggerConfig:
     """DAgger settings; ``bc`` is the behaviour cloning run in every round."""
+
+    algo: ClassVar[str] = "dagger"
+    kind: ClassVar[Kind] = "imitation"
 
     rounds: int = 4
     """Rounds of rollout, labeling and retraining after the initial BC."""
@@ -134,7 +138,6 @@ def dagger(
         return bc.policy, report
 
     return run_rounds(
-        "dagger",
         env,
         demos,
         expert,
@@ -148,3 +151,21 @@ def dagger(
         log=log,
         progress=progress,
     )
+
+
+register(
+    DAggerConfig,
+    make=trainer(dagger),
+    summary="DAgger (Ross et al. 2011): the learner drives, the expert labels the states it visits, all data is aggregated and the policy retrained each round.",
+    check=lambda config, env_id, demos: check_bc(config.bc, demos.metadata),
+    needs_expert=True,
+    resumable=True,
+    presets={
+        "lane-following": (
+            "rounds=3",
+            "steps_per_round=4000",
+            "n_envs=4",
+            *(f"bc.{item}" for item in IMAGE_PRESET),
+        )
+    },
+)

@@ -4,24 +4,37 @@ The loop (discriminator steps on each rollout, reward forms, entropy weight, rep
 start) is :mod:`apprentice.il.adversarial`'s. GAIL's discriminator is one network ``z(s, a)``
 (``z(s, s')`` with ``state_only``, for demonstrations without actions), an MLP over vectors with
 a CNN trunk for images, optionally regularised by the WGAN-GP gradient penalty. Its default
-reward form, ``positive`` = ``-log(1 - D)``, is the one seed 000 writes as ``-log D``.
+reward form, ``positive`` = ``-log(1 - D)``, is the one the GAIL paper writes as ``-log D``.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import ClassVar
 
 import torch
 
-from apprentice.il.adversarial import Adversarial, AdversarialConfig, Rows
+from apprentice.config import check_fields
+from apprentice.il.adversarial import (
+    DEFAULT_STEPS,
+    Adversarial,
+    AdversarialConfig,
+    Rows,
+    build_generator,
+    check,
+    trainer,
+)
+from apprentice.il.bc import IMAGE_PRESET
+from apprentice.registry import register
 from apprentice.rewards.discriminator import gradient_penalty
 from apprentice.rewards.learned import LearnedReward
-from apprentice.rl.common import check_fields
 
 
 @dataclass(frozen=True, kw_only=True)
 class GAILConfig(AdversarialConfig):
     """GAIL settings (the shared ones are :class:`~apprentice.il.adversarial.AdversarialConfig`'s)."""
+
+    algo: ClassVar[str] = "gail"
 
     state_only: bool = False
     """Discriminate ``(s, s')`` instead of ``(s, a)``, for demonstrations without actions."""
@@ -38,7 +51,6 @@ class GAIL(Adversarial):
     """Generative adversarial imitation of ``demos`` (see the module docs and :class:`Adversarial`)."""
 
     config_class = GAILConfig
-    name = "gail"
     config: GAILConfig
 
     def _build(self) -> torch.nn.Module:
@@ -65,9 +77,34 @@ class GAIL(Adversarial):
             self.discriminator,
             form=self.config.reward,
             offset=self.reward_offset(),
-            source="gail",
+            source=self.config.algo,
         )
 
 
 gail = GAIL.train
 """Run GAIL for ``total_steps`` generator env steps (see :meth:`Adversarial.train`)."""
+
+
+register(
+    GAILConfig,
+    make=trainer(GAIL),
+    summary="GAIL (Ho & Ermon 2016): an RL learner (PPO by default) trained on a discriminator's "
+    "judgement of its transitions against the demonstrations; the reward lands in OUT/reward.",
+    check=check,
+    learner=build_generator,
+    learner_steps=DEFAULT_STEPS,
+    presets={
+        # warm-started by the lane-following BC, with a replay buffer and a gentle PPO
+        # generator on 4 CarRacing copies (benchmarks/lane_following.py)
+        "lane-following": (
+            *(f"bc.{item}" for item in IMAGE_PRESET),
+            "replay_size=8192",
+            "disc_batch_size=128",
+            "normalize_obs=false",
+            "learner.n_envs=4",
+            "learner.n_steps=256",
+            "learner.learning_rate=1e-4",
+            "learner.ent_coef=0",
+        )
+    },
+)

@@ -18,7 +18,6 @@ was never interrupted (every round draws its randomness from ``(seed, round)``):
 from __future__ import annotations
 
 import contextlib
-import hashlib
 import json
 import math
 import shutil
@@ -36,11 +35,13 @@ from apprentice._fs import write_atomic
 from apprentice.data.dataset import Dataset, load_dataset, save_dataset
 from apprentice.data.rollout import bind_to
 from apprentice.data.types import Trajectory
+from apprentice.envs import make_vec
 from apprentice.errors import DataError, UserError
 from apprentice.il.bc import BCReport, fit_threads
 from apprentice.nn.policy import Policy, load_policy
 from apprentice.nn.torch_policy import TorchPolicy
 from apprentice.progress import Progress
+from apprentice.registry import Task, Trained
 from apprentice.rl.common import Rollout, RolloutCollector, as_vector_env, check_spaces
 from apprentice.rl.learner import torch_threads
 from apprentice.runlog import RunLog
@@ -131,15 +132,6 @@ def segments(rollout: Rollout) -> list[Trajectory]:
     return out
 
 
-def fingerprint(dataset: Dataset) -> dict[str, Any]:
-    """Episodes, steps and a SHA-256 of the observations and actions: to recognise a dataset."""
-    digest = hashlib.sha256()
-    for traj in dataset:
-        digest.update(np.ascontiguousarray(traj.obs).tobytes())
-        digest.update(np.ascontiguousarray(traj.actions).tobytes())
-    return {"episodes": len(dataset), "steps": dataset.n_steps, "sha256": digest.hexdigest()}
-
-
 def _differences(saved: Mapping[str, Any], now: Mapping[str, Any], prefix: str = "") -> list[str]:
     """``key saved, not now`` for each (dotted) key whose values differ."""
     out = []
@@ -171,7 +163,7 @@ class RoundStore:
             "algorithm": algorithm,
             "config": json.loads(json.dumps(asdict(config))),
             "seed": seed,
-            "demos": fingerprint(demos),
+            "demos": demos.fingerprint(),
         }
         run = self.folder / "run.json"
         if run.is_file():
@@ -256,7 +248,6 @@ the policies of the rounds before."""
 
 
 def run_rounds(
-    algorithm: str,
     env: str | gym.Env[Any, Any] | VectorEnv,
     demos: Dataset,
     expert: Policy,
@@ -276,8 +267,9 @@ def run_rounds(
     Round 0 fits on the demonstrations; round ``i >= 1`` rolls out ``executed(trained)`` mixed
     with the expert at rate ``beta(i)``, has the expert label the visited states, and fits
     again. ``config`` needs ``rounds``, ``steps_per_round``, ``n_envs`` and ``bc``. Rounds already
-    finished in ``folder`` are loaded, not redone.
+    finished in ``folder`` are loaded, not redone. ``config.algo`` names the algorithm.
     """
+    algorithm = str(config.algo)
     start = time.perf_counter()
     vec = as_vector_env(env, config.n_envs)
     owned = contextlib.closing(vec) if isinstance(env, str) else contextlib.nullcontext()
@@ -367,3 +359,39 @@ def _rollout_figures(stats: Mapping[str, float]) -> dict[str, float]:
         "rollout_length": stats["episode_length"],
         "rollout_episodes": int(stats["episodes"]),
     }
+
+
+def trainer(
+    run: Callable[..., InteractiveResult],
+) -> Callable[[Any, Task], Trained]:
+    """The run contract's ``make(config, task)`` for DAgger or SMILe (``run``).
+
+    ``config.n_envs`` copies of the task's env are rolled out; ``task.expert`` labels, and the
+    rounds are saved in (and continued from) ``task.folder``.
+    """
+
+    def train(config: Any, task: Task) -> Trained:
+        if task.expert is None:
+            raise UserError(f"{config.algo} asks an expert to label the states its learner visits")
+        env = make_vec(task.env_id, config.n_envs)
+        try:
+            result = run(
+                env,
+                task.demos,
+                task.expert,
+                config,
+                seed=task.seed,
+                folder=task.folder,
+                log=task.log,
+                progress=task.progress,
+            )
+        finally:
+            env.close()
+        return Trained(
+            policy=result.policy,
+            env_steps=result.env_steps,
+            figures={"rounds": list(result.rounds)},
+            headline=f"{len(result.rounds) - 1} rounds, {result.env_steps} env steps",
+        )
+
+    return train

@@ -1,6 +1,6 @@
 """Policy aggregation, SMILe-style (Ross & Bagnell 2010; SEARN, Daume et al. 2009).
 
-Where DAgger aggregates data, policy aggregation aggregates policies (seed 004, section 2.2):
+Where DAgger aggregates data, policy aggregation aggregates policies (the Duckietown thesis, section 2.2):
 
 1. round 0: ``pi_0`` = BC on the demonstrations;
 2. round ``m = 1..N``: roll out ``pi_{m-1}`` for ``steps_per_round`` env steps; the expert labels
@@ -19,25 +19,29 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 import gymnasium as gym
 from gymnasium.vector import VectorEnv
 
+from apprentice.config import check_fields
 from apprentice.data.dataset import Dataset
 from apprentice.errors import UserError
-from apprentice.il.bc import BC, BCConfig, BCReport
-from apprentice.il.interactive import InteractiveResult, RoundCallback, run_rounds
+from apprentice.il.bc import BC, BCConfig, BCReport, check_bc
+from apprentice.il.interactive import InteractiveResult, RoundCallback, run_rounds, trainer
 from apprentice.nn.mixture import MixturePolicy
 from apprentice.nn.policy import Policy
 from apprentice.nn.torch_policy import TorchPolicy
-from apprentice.rl.common import check_fields
+from apprentice.registry import Kind, register
 from apprentice.runlog import RunLog
 
 
 @dataclass(frozen=True, kw_only=True)
 class SMILeConfig:
     """Policy aggregation settings; ``bc`` trains each round's policy."""
+
+    algo: ClassVar[str] = "smile"
+    kind: ClassVar[Kind] = "imitation"
 
     rounds: int = 4
     """Rounds of rollout, labeling, training and blending after the initial BC."""
@@ -102,7 +106,6 @@ def smile(
         return MixturePolicy(trained, mixture_weights(cfg.beta, len(trained) - 1), seed=seed)
 
     return run_rounds(
-        "smile",
         env,
         demos,
         expert,
@@ -116,3 +119,13 @@ def smile(
         log=log,
         progress=progress,
     )
+
+
+register(
+    SMILeConfig,
+    make=trainer(smile),
+    summary="Policy aggregation (SMILe, Ross & Bagnell 2010): each round's policy is trained on that round's labels and blended into a mixture with the previous ones.",
+    check=lambda config, env_id, demos: check_bc(config.bc, demos.metadata),
+    needs_expert=True,
+    resumable=True,
+)

@@ -7,7 +7,7 @@ its *feature expectations*
     mu(pi) = E[ sum_{t >= 0} gamma^t phi(s_t) | pi ]
 
 so any policy whose ``mu`` is within ``eps`` of the expert's ``mu_E`` is within ``eps`` of the
-expert's value, whatever ``w*`` is. The algorithm (seed 002, section 3.C) finds such policies:
+expert's value, whatever ``w*`` is. The algorithm (the self-driving IRL survey, section 3.C) finds such policies:
 
 1. pick a policy ``pi_0`` (uniformly random here) and compute ``mu_0``; ``i = 1``;
 2. compute ``w_i`` and the margin ``t_i`` from ``mu_E`` and ``mu_0 .. mu_{i-1}``;
@@ -68,13 +68,14 @@ from __future__ import annotations
 import dataclasses
 import time
 from collections.abc import Callable, Sequence
-from typing import Any, Protocol, TypeGuard
+from typing import Any, ClassVar, Protocol, TypeGuard
 
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 from gymnasium.vector import VectorEnv
 
+from apprentice import registry
 from apprentice.data.dataset import Dataset
 from apprentice.data.rollout import collect
 from apprentice.data.types import Trajectory
@@ -83,8 +84,9 @@ from apprentice.envs.tabular import TabularMDP
 from apprentice.errors import UserError
 from apprentice.nn.policy import Policy, RandomPolicy
 from apprentice.progress import Progress
+from apprentice.registry import Curve, Kind, Task, Trained, register
 from apprentice.rewards.state import LinearReward, TableReward
-from apprentice.rl.learner import LEARNERS, Learner
+from apprentice.rl.learner import Learner
 from apprentice.rl.planning import (
     TabularPolicy,
     feature_expectations,
@@ -103,6 +105,9 @@ Features = Callable[[np.ndarray], np.ndarray]
 @dataclasses.dataclass(frozen=True, kw_only=True)
 class ApprenticeshipConfig:
     """Settings of :func:`apprenticeship`; the RL learner's own settings are its config."""
+
+    algo: ClassVar[str] = "apprenticeship"
+    kind: ClassVar[Kind] = "reward"
 
     method: str = "projection"
     """``projection`` or ``max-margin`` (see the module docs)."""
@@ -147,9 +152,10 @@ class ApprenticeshipConfig:
                 raise UserError(f"{name}.{field} must be a positive integer, got {value!r}")
         if self.discount is not None and not 0.0 <= self.discount < 1.0:
             raise UserError(f"{name}.discount must be in [0, 1) or None, got {self.discount}")
-        if self.learner not in LEARNERS:  # importing apprentice.rl registered them all
+        if self.learner not in registry.names("learner"):
             raise UserError(
-                f"{name}.learner: {self.learner!r} is not one of {', '.join(sorted(LEARNERS))}"
+                f"{name}.learner: {self.learner!r} is not one of "
+                f"{', '.join(registry.names('learner'))}"
             )
 
 
@@ -411,7 +417,7 @@ class Iteration:
     gain: float
     """``w_i . (mu_i - mu_E) / ||w_i||``, >= 0 for an exact RL step (see
     :attr:`ApprenticeshipResult.gains`)."""
-    seconds: float
+    train_s: float
     """Wall time since the run started."""
 
 
@@ -449,7 +455,7 @@ class ApprenticeshipResult:
     """Whether the final margin reached ``epsilon``."""
     stationary_policy: TabularPolicy | None
     """Tabular MDPs: :func:`stationary_mixture`, one policy with the mixture's ``mu``."""
-    seconds: float
+    train_s: float
     """Wall time of the run."""
 
     @property
@@ -579,7 +585,7 @@ def apprenticeship(
                     features=mu,
                     distance=float(np.linalg.norm(mu - mu_e)),
                     gain=float(w @ (mu - mu_e) / np.linalg.norm(w)),
-                    seconds=time.perf_counter() - start_time,
+                    train_s=time.perf_counter() - start_time,
                 )
                 stop = callback is not None and callback(info) is False
         features = np.stack(mus)
@@ -604,7 +610,7 @@ def apprenticeship(
             reward=problem.reward(w_unit),
             converged=converged,
             stationary_policy=stationary,
-            seconds=time.perf_counter() - start_time,
+            train_s=time.perf_counter() - start_time,
         )
     finally:
         problem.close()
@@ -686,7 +692,9 @@ class _TabularProblem:
 
     def reward(self, w: np.ndarray) -> TableReward:
         return TableReward(
-            self.mdp.features @ w, spaces.Discrete(self.mdp.n_actions), source="apprenticeship"
+            self.mdp.features @ w,
+            spaces.Discrete(self.mdp.n_actions),
+            source=ApprenticeshipConfig.algo,
         )
 
     def close(self) -> None:
@@ -796,7 +804,7 @@ class _SampledProblem:
         return empirical_feature_expectations(trajs, self.discount)
 
     def reward(self, w: np.ndarray) -> LinearReward:
-        return LinearReward(w, self.obs_space, self.act_space, source="apprenticeship")
+        return LinearReward(w, self.obs_space, self.act_space, source=ApprenticeshipConfig.algo)
 
     def close(self) -> None:
         for thing in self._owned:
@@ -808,7 +816,7 @@ def _learner_factory(
 ) -> tuple[Callable[[int], Learner], float | None]:
     """``seed -> fresh Learner`` and the learner's ``gamma`` when known up front."""
     if learner is None:
-        cls = LEARNERS[cfg.learner]
+        cls = registry.learner(cfg.learner)
         config = cls.config_class()
         if cfg.discount is not None and hasattr(config, "gamma"):
             config = dataclasses.replace(config, gamma=cfg.discount)
@@ -826,7 +834,11 @@ def _learner_factory(
                 "Learner"
             )
         return learner, getattr(probe.config, "gamma", None)
-    matches = [c for c in LEARNERS.values() if type(learner) is c.config_class]
+    matches = [
+        registry.learner(a.name)
+        for a in registry.algorithms("learner")
+        if type(learner) is a.config
+    ]
     if not matches:
         raise UserError(
             f"apprenticeship: learner must be a learner config (PPOConfig, DQNConfig, ...) or a "
@@ -920,3 +932,42 @@ __all__ = [
     "projection_step",
     "stationary_mixture",
 ]
+
+
+def train(config: ApprenticeshipConfig, task: Task) -> Trained:
+    """The run contract's ``make``: apprenticeship learning in the task's env.
+
+    On a tabular world the policy saved is the stationary policy with the mixture's feature
+    expectations (exact); elsewhere the mixture picks a policy per episode, which no saved
+    policy does, so the single policy closest to the expert is saved.
+    """
+    res = apprenticeship(task.env_id, task.demos, config, seed=task.seed, progress=task.progress)
+    stationary = res.stationary_policy is not None
+    figures: dict[str, Any] = {
+        "iterations": len(res.margins) - 1,
+        "converged": bool(res.converged),
+        "margins": [float(t) for t in res.margins],
+        "mixture_weights": [float(x) for x in res.mixture_weights],
+        "mixture_distance": float(res.mixture_distance),
+        "best_index": int(res.best_index),
+        "best_distance": float(res.distances[res.best_index]),
+        "saved_policy": "stationary mixture" if stationary else "best",
+    }
+    return Trained(
+        policy=res.stationary_policy if res.stationary_policy is not None else res.best_policy,
+        reward=res.reward,
+        figures=figures,
+        headline=f"{figures['iterations']} iterations, margin {res.margins[-1]:.4f}, "
+        f"||mu - mu_E|| {res.mixture_distance:.4f}",
+        curve=Curve(values=figures["margins"], ylabel="margin t(i)"),
+        reward_map=getattr(res.reward, "table", None),
+    )
+
+
+register(
+    ApprenticeshipConfig,
+    make=train,
+    summary="Apprenticeship learning (Abbeel & Ng 2004): match the demonstrations' feature "
+    "expectations (projection or --set method=max-margin); exact on grid worlds, with an RL "
+    "learner elsewhere (the features are the observation, as apprentice/SensorCar-v0's).",
+)

@@ -37,19 +37,21 @@ import dataclasses
 import functools
 import time
 from collections.abc import Callable, Sequence
-from typing import Any, cast
+from typing import Any, ClassVar, cast
 
 import numpy as np
 import torch
 
+from apprentice import registry
 from apprentice.data.dataset import Dataset
 from apprentice.data.rollout import collect
 from apprentice.data.types import Trajectory
 from apprentice.envs import make_vec
 from apprentice.errors import UserError
-from apprentice.il.bc import BCConfig, warm_start
+from apprentice.il.bc import BCConfig, check_bc, warm_start
 from apprentice.nn.policy import Policy
 from apprentice.progress import Progress
+from apprentice.registry import Curve, Kind, Task, Trained, register
 from apprentice.rewards.features import (
     FEATURES_KEY,
     EnvFeatures,
@@ -59,7 +61,7 @@ from apprentice.rewards.features import (
     feature_counts,
     features_spec,
 )
-from apprentice.rl.learner import LEARNERS, Learner
+from apprentice.rl.learner import Learner
 
 VECTORIZATION = ("sync", "async")
 
@@ -67,6 +69,9 @@ VECTORIZATION = ("sync", "async")
 @dataclasses.dataclass(frozen=True, kw_only=True)
 class FeatureMaxEntConfig:
     """Settings of :func:`feature_maxent`; the RL learner's own settings are its config."""
+
+    algo: ClassVar[str] = "feature-maxent"
+    kind: ClassVar[Kind] = "reward"
 
     features: str = "driving"
     """``phi``: a name of :data:`~apprentice.rewards.features.ENV_FEATURES` (``driving``:
@@ -109,9 +114,10 @@ class FeatureMaxEntConfig:
             raise UserError(f"{name}.learning_rate must be positive, got {self.learning_rate!r}")
         if not (isinstance(self.l2, int | float) and self.l2 >= 0):
             raise UserError(f"{name}.l2 must be non-negative, got {self.l2!r}")
-        if self.learner not in LEARNERS:
+        if self.learner not in registry.names("learner"):
             raise UserError(
-                f"{name}.learner: {self.learner!r} is not one of {', '.join(sorted(LEARNERS))}"
+                f"{name}.learner: {self.learner!r} is not one of "
+                f"{', '.join(registry.names('learner'))}"
             )
         if self.vectorization not in VECTORIZATION:
             raise UserError(
@@ -156,7 +162,7 @@ class FeatureMaxEntResult:
     """Mean undiscounted env return of the ``mu_i`` rollouts, shape (iterations,)."""
     env_steps: int
     """Env steps of the learner's training (the rollouts estimating ``mu_i`` not included)."""
-    seconds: float
+    train_s: float
     """Wall time of the run."""
 
     @property
@@ -256,7 +262,11 @@ def feature_maxent(
     return FeatureMaxEntResult(
         policy=rl.policy,
         reward=LinearFeatureReward(
-            weights[-1], features_spec(phi), *spaces, names=_names(phi), source="feature-maxent"
+            weights[-1],
+            features_spec(phi),
+            *spaces,
+            names=_names(phi),
+            source=FeatureMaxEntConfig.algo,
         ),
         weights=weights[-1],
         expert_features=mu_e,
@@ -264,7 +274,7 @@ def feature_maxent(
         features=np.stack(mus),
         env_returns=np.asarray(returns),
         env_steps=rl.env_steps,
-        seconds=time.perf_counter() - start,
+        train_s=time.perf_counter() - start,
     )
 
 
@@ -284,8 +294,12 @@ def _learner(learner: Any, cfg: FeatureMaxEntConfig, seed: int) -> Learner:
             raise UserError("feature_maxent: pass an untrained learner (or its config)")
         return learner
     if learner is None:
-        return LEARNERS[cfg.learner](seed=seed)
-    matches = [c for c in LEARNERS.values() if type(learner) is c.config_class]
+        return registry.learner(cfg.learner)(seed=seed)
+    matches = [
+        registry.learner(a.name)
+        for a in registry.algorithms("learner")
+        if type(learner) is a.config
+    ]
     if not matches:
         raise UserError(
             "feature_maxent: learner must be a Learner or a learner config (PPOConfig, ...), "
@@ -302,3 +316,46 @@ __all__ = [
     "feature_maxent",
     "maxent_gradient",
 ]
+
+
+def check(config: FeatureMaxEntConfig, env_id: str, demos: Dataset) -> None:
+    """The run contract's ``check``: the demonstrations carry features; a BC warm start fits.
+
+    Record the features with ``apprentice demos collect --features``.
+    """
+    feature_counts(demos, 1.0)
+    if config.bc is not None:
+        check_bc(config.bc, demos.metadata)
+
+
+def train(config: FeatureMaxEntConfig, task: Task) -> Trained:
+    """The run contract's ``make``: feature MaxEnt IRL in the task's env."""
+    fm = feature_maxent(task.env_id, task.demos, config, seed=task.seed, progress=task.progress)
+    names = fm.reward.names or tuple(str(i) for i in range(len(fm.weights)))
+    figures = {
+        "iterations": len(fm.gaps),
+        "weights": dict(zip(names, fm.weights.tolist(), strict=True)),
+        "expert_features": dict(zip(names, fm.expert_features.tolist(), strict=True)),
+        "learner_features": dict(zip(names, fm.features[-1].tolist(), strict=True)),
+        "gaps": fm.gaps.tolist(),
+        "env_returns": fm.env_returns.tolist(),
+    }
+    return Trained(
+        policy=fm.policy,
+        reward=fm.reward,
+        env_steps=fm.env_steps,
+        figures=figures,
+        headline=f"{len(fm.gaps)} iterations, {fm.env_steps} env steps",
+        curve=Curve(values=figures["gaps"], ylabel="feature gap ||mu_E - mu_i||"),
+    )
+
+
+register(
+    FeatureMaxEntConfig,
+    make=train,
+    summary="Feature-based MaxEnt IRL with an RL learner (PPO) in the loop: a reward linear in "
+    "features the simulator reports (--set features=driving: highway-env's speed, lane, "
+    "headway, crashed); record the demonstrations with `demos collect --features driving`. "
+    "The reward lands in OUT/reward, ready for `apprentice expert train ENV --reward OUT/reward`.",
+    check=check,
+)

@@ -49,14 +49,24 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
 import torch
 
 from apprentice.data.dataset import Dataset
 from apprentice.errors import UserError
-from apprentice.il.adversarial import Adversarial, AdversarialConfig, Rows
+from apprentice.il.adversarial import (
+    DEFAULT_STEPS,
+    Adversarial,
+    AdversarialConfig,
+    Rows,
+    build_generator,
+    check,
+    trainer,
+)
 from apprentice.nn.torch_policy import TorchPolicy
+from apprentice.registry import Kind, register
 from apprentice.rewards.discriminator import Discriminator
 from apprentice.rewards.learned import LearnedReward
 from apprentice.rl.learner import Learner
@@ -65,6 +75,9 @@ from apprentice.rl.learner import Learner
 @dataclass(frozen=True, kw_only=True)
 class GCLConfig(AdversarialConfig):
     """GCL settings (the shared ones are :class:`~apprentice.il.adversarial.AdversarialConfig`'s)."""
+
+    algo: ClassVar[str] = "gcl"
+    kind: ClassVar[Kind] = "reward"
 
     reward: str = "logit"
     """The generator's reward form of ``r``: logit (``r`` itself, the MaxEnt RL reward of the
@@ -112,7 +125,6 @@ class GCL(Adversarial):
     """Guided cost learning on ``demos`` (see the module docs and :class:`Adversarial`)."""
 
     config_class = GCLConfig
-    name = "gcl"
     config: GCLConfig
     _rollout_rows = False
     """Whether :meth:`_rows` is building a rollout's rows (true once the constructor is done)."""
@@ -181,9 +193,23 @@ class GCL(Adversarial):
     def learned_reward(self) -> LearnedReward:
         """``r - z_abs``: the reward, measured from the absorbing state's."""
         return LearnedReward(
-            self.reward_net, form="logit", offset=float(self.z_abs.detach()), source="gcl"
+            self.reward_net,
+            form="logit",
+            offset=float(self.z_abs.detach()),
+            source=self.config.algo,
         )
 
 
 gcl = GCL.train
 """Run GCL for ``total_steps`` generator env steps (see :meth:`Adversarial.train`)."""
+
+
+register(
+    GCLConfig,
+    make=trainer(GCL),
+    summary="Guided cost learning (Finn et al. 2016): sample-based MaxEnt IRL with an RL learner "
+    "(PPO) in the loop, for tasks with unknown dynamics such as CartPole-v1.",
+    check=check,
+    learner=build_generator,
+    learner_steps=DEFAULT_STEPS,
+)

@@ -33,22 +33,24 @@ from __future__ import annotations
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 import torch
 from gymnasium import spaces
 
+from apprentice.config import check_fields
 from apprentice.data.types import Trajectory
-from apprentice.envs.tabular import TabularMDP
+from apprentice.envs.tabular import TabularMDP, mdp_of
 from apprentice.errors import UserError
 from apprentice.nn.networks import ACTIVATIONS, mlp
 from apprentice.progress import Progress
+from apprentice.registry import Curve, Kind, Task, Trained, register
 from apprentice.rewards.state import TableReward
-from apprentice.rl.common import check_fields
 from apprentice.rl.planning import (
     Dynamics,
     TabularPolicy,
+    expert_agreement,
     greedy,
     policy_evaluation,
     soft_value_iteration,
@@ -59,6 +61,9 @@ from apprentice.rl.planning import (
 @dataclass(frozen=True, kw_only=True)
 class MaxEntConfig:
     """Linear MaxEnt IRL: ``r(s) = theta . phi(s)`` over the MDP's features."""
+
+    algo: ClassVar[str] = "maxent"
+    kind: ClassVar[Kind] = "reward"
 
     iterations: int = 200
     """Gradient steps (each one backward and one forward pass)."""
@@ -86,6 +91,8 @@ class MaxEntConfig:
 @dataclass(frozen=True, kw_only=True)
 class DeepMaxEntConfig(MaxEntConfig):
     """Deep MaxEnt IRL: ``r(s)`` an MLP of the state's ``inputs``."""
+
+    algo: ClassVar[str] = "deep-maxent"
 
     iterations: int = 500
     """Gradient steps (each one backward and one forward pass)."""
@@ -295,11 +302,64 @@ def maxent_irl(
                 break
     with torch.no_grad():
         table = model(X).squeeze(-1).double().numpy()
-    source = "deep-maxent" if isinstance(config, DeepMaxEntConfig) else "maxent"
     _, Q = value_iteration(dyn, table, mdp.discount)
     return MaxEntResult(
-        reward=TableReward(table, spaces.Discrete(mdp.n_actions), source=source),
+        reward=TableReward(table, spaces.Discrete(mdp.n_actions), source=config.algo),
         policy=TabularPolicy(greedy(Q)),
         history=history,
         train_s=time.perf_counter() - begin,
     )
+
+
+def check_known_dynamics(config: Any, env_id: str, demos: Any) -> None:
+    """The run contract's ``check`` of a tabular IRL algorithm: ``env_id`` has known dynamics."""
+    mdp_of(env_id)
+
+
+def train(config: MaxEntConfig, task: Task) -> Trained:
+    """The run contract's ``make``: MaxEnt IRL on the task's world, EVD when its reward is known."""
+    mdp = mdp_of(task.env_id)
+    result = maxent_irl(mdp, task.demos, config, seed=task.seed, progress=task.progress)
+    iterations = len(result.history)
+    figures: dict[str, Any] = {"iterations": iterations}
+    headline, curve = f"{iterations} iterations", None
+    if mdp.reward is not None:
+        evd, best = expected_value_difference(mdp, result.reward.table), optimal_value(mdp)
+        rows = [(i, h["evd"]) for i, h in enumerate(result.history) if "evd" in h]
+        figures.update(
+            expert_agreement=expert_agreement(mdp, result.policy),
+            evd=evd,
+            optimal_value=best,
+            evd_history=[{"iteration": i, "evd": e} for i, e in rows],
+        )
+        curve = Curve(
+            values=[e for _, e in rows],
+            steps=[i for i, _ in rows],
+            ylabel="expected value difference",
+        )
+        headline += f", EVD {evd:.3f} ({evd / best if best else 0.0:.1%} of the optimal value)"
+    return Trained(
+        policy=result.policy,
+        reward=result.reward,
+        figures=figures,
+        headline=headline,
+        curve=curve,
+        reward_map=result.reward.table,
+    )
+
+
+register(
+    MaxEntConfig,
+    make=train,
+    summary="MaxEnt IRL (Ziebart et al. 2008) on a world with known dynamics "
+    "(apprentice/GridWorld-v0, apprentice/ObjectWorld-v0): a reward linear in the state "
+    "features; EVD, reward and value maps in OUT.",
+    check=check_known_dynamics,
+)
+register(
+    DeepMaxEntConfig,
+    make=train,
+    summary="Deep MaxEnt IRL (Wulfmeier et al. 2015): MaxEnt IRL with an MLP reward over the "
+    "state's features, coordinates or index (--set inputs=coords).",
+    check=check_known_dynamics,
+)

@@ -78,18 +78,20 @@ import tempfile
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, ClassVar
 
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
 from apprentice.data import Dataset
-from apprentice.envs.tabular import TabularMDP, tabular_mdp
+from apprentice.envs.tabular import TabularMDP, mdp_of, tabular_mdp
 from apprentice.errors import UserError
+from apprentice.irl.maxent import check_known_dynamics
 from apprentice.progress import Progress
+from apprentice.registry import Curve, Kind, Task, Trained, register
 from apprentice.rewards.state import TableReward
-from apprentice.rl.planning import TabularPolicy, greedy, optimal_actions
+from apprentice.rl.planning import TabularPolicy, expert_agreement, greedy, optimal_actions
 
 FEATURES = ("mdp", "coords", "mdp+coords")
 """What a network reads: the MDP's features, the cell's (row, col) in [0, 1], or both."""
@@ -124,6 +126,9 @@ _RATES = (
 @dataclass(frozen=True, kw_only=True)
 class NEATIRLConfig:
     """NEAT-IRL settings; the rest of neat-python's configuration is fixed by this module."""
+
+    algo: ClassVar[str] = "neat-irl"
+    kind: ClassVar[Kind] = "reward"
 
     population_size: int = 100
     """Genomes per generation."""
@@ -260,7 +265,7 @@ class NEATIRLResult:
     """Best fitness of each generation, shape (generations,)."""
     generations: int
     """Generations run (fewer than configured when ``fitness_target`` was reached)."""
-    wall_time: float
+    train_s: float
     """Seconds the search took."""
     nodes: int
     """Nodes of that genome (the output and hidden ones)."""
@@ -606,12 +611,48 @@ def neat_irl(
     return NEATIRLResult(
         values=V,
         policy=TabularPolicy(greedy(P @ V)),
-        reward=TableReward(bellman_reward(mdp, V), action_space, source="neat-irl"),
+        reward=TableReward(bellman_reward(mdp, V), action_space, source=config.algo),
         fitness=float(best["fitness"]),
         agreement=float(best["agreement"]),
         best_fitness=np.array(history),
         generations=len(history),
-        wall_time=wall,
+        train_s=wall,
         nodes=int(best["nodes"]),
         connections=int(best["connections"]),
     )
+
+
+def train(config: NEATIRLConfig, task: Task) -> Trained:
+    """The run contract's ``make``: NEAT-IRL on the task's world."""
+    mdp = mdp_of(task.env_id)
+    found = neat_irl(mdp, task.demos, config, seed=task.seed, progress=task.progress)
+    figures: dict[str, Any] = {
+        "generations": int(found.generations),
+        "fitness": float(found.fitness),
+        "agreement": float(found.agreement),
+        "best_fitness": [float(f) for f in found.best_fitness],
+        "nodes": int(found.nodes),
+        "connections": int(found.connections),
+    }
+    headline = f"{found.generations} generations, fitness {found.fitness:.3f}"
+    if mdp.reward is not None:
+        figures["expert_agreement"] = agree = expert_agreement(mdp, found.policy)
+        headline += f", agrees with the expert on {agree:.0%} of states"
+    return Trained(
+        policy=found.policy,
+        reward=found.reward,
+        figures=figures,
+        headline=headline,
+        curve=Curve(values=figures["best_fitness"], ylabel="best fitness", xlabel="generation"),
+        reward_map=found.reward.table,
+    )
+
+
+register(
+    NEATIRLConfig,
+    make=train,
+    summary="NEAT-IRL (Budhraja & Oates 2016): evolve (neat-python) a network from state "
+    "features to state values whose greedy policy agrees with the demonstrations; its reward "
+    "is the Bellman inversion of those values.",
+    check=check_known_dynamics,
+)

@@ -81,7 +81,7 @@ class Rescale(nn.Module):
 
 
 def small_cnn(in_shape: Sequence[int], out_dim: int) -> nn.Sequential:
-    """Seed 004's lane-following CNN (Duckietown BC and DAgger, its Figure 25).
+    """The Duckietown thesis's lane-following CNN (Duckietown BC and DAgger, its Figure 25).
 
     Three blocks of ``Conv2d(5x5, padding 2) -> BatchNorm2d -> LeakyReLU -> MaxPool2d`` with 16, 32
     and 64 filters; the first two pools halve the resolution (2x2, stride 2), the third keeps it
@@ -110,7 +110,7 @@ PILOTNET_CONV = ((24, 5, 2), (36, 5, 2), (48, 5, 2), (64, 3, 1), (64, 3, 1))
 
 
 def pilotnet(in_shape: Sequence[int], out_dim: int) -> nn.Sequential:
-    """NVIDIA's PilotNet (Bojarski et al. 2016), the steering network of seed 002.
+    """NVIDIA's PilotNet (Bojarski et al. 2016), the steering network of the self-driving IRL survey.
 
     A fixed normalisation layer (the encoder's ``[0, 1]`` pixels mapped to ``[-1, 1]``), the five
     conv layers of :data:`PILOTNET_CONV` and three fully connected layers of 100, 50 and 10 units
@@ -238,3 +238,14 @@ def build_network(
                 f"for conv layers {architecture.get('conv', NATURE_CONV)}; use larger images"
             ) from exc
     raise UserError(f"unknown network {kind!r}; use one of {', '.join(NETWORKS)}")
+
+
+def check_network_fields(config: Any) -> None:
+    """A :class:`UserError` for a config's bad ``activation`` or ``hidden_sizes``."""
+    name = type(config).__name__
+    if config.activation not in ACTIVATIONS:
+        raise UserError(
+            f"{name}.activation: {config.activation!r} is not one of {sorted(ACTIVATIONS)}"
+        )
+    if not config.hidden_sizes or any(h < 1 for h in config.hidden_sizes):
+        raise UserError(f"{name}.hidden_sizes: {config.hidden_sizes} must be positive widths")

@@ -83,8 +83,13 @@ class Policy(ABC):
 
 
 def load_policy(path: str | os.PathLike[str]) -> Policy:
-    """Load a policy folder written by :meth:`Policy.save`."""
+    """Load a policy folder written by :meth:`Policy.save`, or a run folder's (its ``policy/``).
+
+    A run folder is what ``apprentice expert train --out`` or ``apprentice train --out`` wrote.
+    """
     folder = Path(path)
+    if not (folder / CONFIG_FILE).is_file() and (folder / "policy" / CONFIG_FILE).is_file():
+        folder = folder / "policy"
     config, tensors = read_model(
         folder,
         noun="policy",

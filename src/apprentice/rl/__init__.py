@@ -10,7 +10,7 @@ from apprentice.rl.a2c import A2C, A2CConfig
 from apprentice.rl.acktr import ACKTR, ACKTRConfig
 from apprentice.rl.common import RewardFn
 from apprentice.rl.dqn import DQN, DQNConfig
-from apprentice.rl.learner import LEARNERS, Learner, load_learner
+from apprentice.rl.learner import Learner, load_learner
 from apprentice.rl.onpolicy import OnPolicyConfig
 from apprentice.rl.ppo import PPO, PPOConfig
 from apprentice.rl.trpo import TRPO, TRPOConfig
@@ -19,7 +19,6 @@ __all__ = [
     "A2C",
     "ACKTR",
     "DQN",
-    "LEARNERS",
     "PPO",
     "TRPO",
     "A2CConfig",

@@ -11,16 +11,21 @@ clipping.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import ClassVar
 
 import torch
 
-from apprentice.rl.common import FlatParams, Rollout, check_fields, standardize
+from apprentice.config import check_fields
+from apprentice.registry import register
+from apprentice.rl.common import FlatParams, Rollout, standardize
 from apprentice.rl.onpolicy import OnPolicyConfig, OnPolicyLearner
 
 
 @dataclass(frozen=True, kw_only=True)
 class A2CConfig(OnPolicyConfig):
     """A2C settings (see :class:`OnPolicyConfig`); defaults are the paper's, tuned for CartPole."""
+
+    algo: ClassVar[str] = "a2c"
 
     n_envs: int = 16
     n_steps: int = 8
@@ -47,7 +52,6 @@ def policy_gradient_loss(log_probs: torch.Tensor, advantages: torch.Tensor) -> t
 class A2C(OnPolicyLearner):
     """A2C for Discrete, MultiDiscrete and Box actions; MLP or CNN encoders."""
 
-    algo = "a2c"
     config_class = A2CConfig
     config: A2CConfig
 
@@ -81,3 +85,11 @@ class A2C(OnPolicyLearner):
             "grad_norm": norm.item(),
             "learning_rate": lr,
         }
+
+
+register(
+    A2CConfig,
+    make=A2C,
+    summary="A2C (Mnih et al. 2016): synchronous advantage actor-critic.",
+    on_policy=True,
+)

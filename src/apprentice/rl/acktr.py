@@ -25,14 +25,16 @@ import math
 from collections.abc import Iterable, Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, ClassVar
 
 import torch
 from torch import nn
 from torch.nn import functional
 
+from apprentice.config import check_fields
 from apprentice.errors import UserError
-from apprentice.rl.common import Rollout, check_fields, standardize
+from apprentice.registry import register
+from apprentice.rl.common import Rollout, standardize
 from apprentice.rl.onpolicy import OnPolicyConfig, OnPolicyLearner
 
 
@@ -42,6 +44,8 @@ class ACKTRConfig(OnPolicyConfig):
 
     ``learning_rate`` is ``eta_max``, the step size before the trust region shrinks it.
     """
+
+    algo: ClassVar[str] = "acktr"
 
     n_envs: int = 16
     n_steps: int = 16
@@ -306,7 +310,6 @@ class KFAC:
 class ACKTR(OnPolicyLearner):
     """ACKTR for Discrete, MultiDiscrete and Box actions; MLP or CNN encoders."""
 
-    algo = "acktr"
     config_class = ACKTRConfig
     config: ACKTRConfig
 
@@ -389,3 +392,11 @@ class ACKTR(OnPolicyLearner):
         super().load_state_tensors(tensors)
         for name, kfac in self.kfacs.items():
             kfac.load_state_tensors(tensors, f"kfac.{name}")
+
+
+register(
+    ACKTRConfig,
+    make=ACKTR,
+    summary="ACKTR (Wu et al. 2017): actor-critic with Kronecker-factored natural gradients.",
+    on_policy=True,
+)

@@ -16,7 +16,7 @@ used by CartPole's native vector env) or ``SAME_STEP``:
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from typing import Any
 
 import gymnasium as gym
@@ -26,7 +26,6 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 
 from apprentice.envs import make_vec
 from apprentice.errors import UserError
-from apprentice.nn.networks import ACTIVATIONS
 from apprentice.nn.torch_policy import TorchPolicy
 
 RewardFn = Callable[[np.ndarray, np.ndarray, np.ndarray, np.ndarray], Any]
@@ -35,37 +34,6 @@ RewardFn = Callable[[np.ndarray, np.ndarray, np.ndarray, np.ndarray], Any]
 Arrays are NumPy with a leading batch axis; the result may be NumPy or torch, shape ``(batch,)``.
 When given to a learner it replaces the environment's reward (how GAIL, AIRL and IRL drive it).
 """
-
-
-def check_fields(
-    config: Any,
-    *,
-    positive: tuple[str, ...] = (),
-    unit: tuple[str, ...] = (),
-    nonnegative: tuple[str, ...] = (),
-) -> None:
-    """Raise a :class:`UserError` naming the first field outside its range."""
-    name = type(config).__name__
-    for f in positive:
-        if not getattr(config, f) > 0:
-            raise UserError(f"{name}.{f} must be positive, got {getattr(config, f)}")
-    for f in unit:
-        if not 0.0 <= getattr(config, f) <= 1.0:
-            raise UserError(f"{name}.{f} must be in [0, 1], got {getattr(config, f)}")
-    for f in nonnegative:
-        if not getattr(config, f) >= 0:
-            raise UserError(f"{name}.{f} must be >= 0, got {getattr(config, f)}")
-
-
-def check_network_fields(config: Any) -> None:
-    """A :class:`UserError` for a config's bad ``activation`` or ``hidden_sizes``."""
-    name = type(config).__name__
-    if config.activation not in ACTIVATIONS:
-        raise UserError(
-            f"{name}.activation: {config.activation!r} is not one of {sorted(ACTIVATIONS)}"
-        )
-    if not config.hidden_sizes or any(h < 1 for h in config.hidden_sizes):
-        raise UserError(f"{name}.hidden_sizes: {config.hidden_sizes} must be positive widths")
 
 
 def as_vector_env(env: str | gym.Env[Any, Any] | VectorEnv, n_envs: int) -> VectorEnv:
@@ -460,16 +428,3 @@ class FlatParams:
         )
         self.param.grad = grad
         return grad
-
-
-def config_from_json(cls: type[Any], data: dict[str, Any]) -> Any:
-    """Rebuild a config dataclass from :func:`dataclasses.asdict` output (lists back to tuples)."""
-    known = {f.name: f for f in fields(cls)}
-    unknown = sorted(set(data) - set(known))
-    if unknown:
-        raise UserError(f"{cls.__name__}: unknown fields {unknown}; known: {sorted(known)}")
-    kwargs = {
-        k: tuple(v) if isinstance(v, list) and isinstance(getattr(cls(), k), tuple) else v
-        for k, v in data.items()
-    }
-    return cls(**kwargs)

@@ -34,7 +34,7 @@ from __future__ import annotations
 
 import copy
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, ClassVar
 
 import gymnasium as gym
 import numpy as np
@@ -43,16 +43,13 @@ from gymnasium import spaces
 from gymnasium.vector import VectorEnv
 from torch import nn
 
+from apprentice.config import check_fields
 from apprentice.data.types import Transitions
 from apprentice.errors import UserError
+from apprentice.nn.networks import check_network_fields
 from apprentice.nn.q_policy import QPolicy
-from apprentice.rl.common import (
-    RewardFn,
-    RolloutCollector,
-    call_reward_fn,
-    check_fields,
-    check_network_fields,
-)
+from apprentice.registry import Kind, register
+from apprentice.rl.common import RewardFn, RolloutCollector, call_reward_fn
 from apprentice.rl.learner import (
     Learner,
     generator_tensor,
@@ -69,6 +66,9 @@ class DQNConfig:
     seeds 0/1/2 scored 227/102/492 (``benchmarks/rl_vs_sb3.py``); the test uses a seed that
     learns.
     """
+
+    algo: ClassVar[str] = "dqn"
+    kind: ClassVar[Kind] = "learner"
 
     n_envs: int = 4
     """Environment copies stepped together (when the learner makes the env from an id)."""
@@ -257,7 +257,6 @@ class ReplayBuffer:
 class DQN(Learner):
     """DQN and double DQN for ``Discrete`` actions; MLP or CNN Q-networks."""
 
-    algo = "dqn"
     config_class = DQNConfig
     config: DQNConfig
     _policy: QPolicy | None
@@ -425,3 +424,10 @@ class DQN(Learner):
         self.target_steps = int(state["target_steps"])
         self.gradient_steps = int(state["gradient_steps"])
         self.q_policy.rng.bit_generator.state = state["exploration_rng"]
+
+
+register(
+    DQNConfig,
+    make=DQN,
+    summary="DQN (Mnih et al. 2015): deep Q-learning with replay and a target network; Discrete actions.",
+)

@@ -34,11 +34,13 @@ import numpy as np
 import torch
 from gymnasium.vector import VectorEnv
 
+from apprentice import registry
 from apprentice._fs import replace_folder
+from apprentice.config import config_from_json
 from apprentice.errors import DataError, UserError
 from apprentice.nn.policy import Policy, load_policy
 from apprentice.progress import Progress
-from apprentice.rl.common import RewardFn, as_vector_env, check_spaces, config_from_json
+from apprentice.rl.common import RewardFn, as_vector_env, check_spaces
 from apprentice.runlog import RunLog
 
 Callback = Callable[["Learner", dict[str, float]], bool | None]
@@ -49,16 +51,12 @@ STATE_FILE = "learner.json"
 TENSORS_FILE = "learner.safetensors"
 POLICY_DIR = "policy"
 
-LEARNERS: dict[str, type[Learner]] = {}
-"""Algorithm name -> learner class (filled as the algorithm modules are imported)."""
-
 
 class Learner(ABC):
     """Base of every RL learner; subclasses implement ``_build``, ``collect`` and ``update``."""
 
-    algo: ClassVar[str]
-    """Name of the algorithm (``"ppo"``, ...), as the CLI and checkpoints spell it."""
     config_class: ClassVar[type[Any]]
+    """The algorithm's config class; its ``algo`` names the algorithm."""
 
     def __init__(
         self,
@@ -91,10 +89,10 @@ class Learner(ABC):
         if observation_space is not None and action_space is not None:
             self._build(observation_space, action_space)
 
-    def __init_subclass__(cls, **kwargs: Any) -> None:
-        super().__init_subclass__(**kwargs)
-        if "algo" in cls.__dict__:
-            LEARNERS[cls.algo] = cls
+    @property
+    def algo(self) -> str:
+        """Name of the algorithm (``"ppo"``, ...), as the CLI and checkpoints spell it."""
+        return str(self.config_class.algo)
 
     # -- what each algorithm provides -------------------------------------------------------
     @abstractmethod
@@ -327,7 +325,7 @@ def auto_threads(network: str) -> int:
 
 def load_learner(path: str | os.PathLike[str]) -> Learner:
     """Load a checkpoint written by :meth:`Learner.save`."""
-    import apprentice.rl  # noqa: F401 - registers every algorithm
+    import apprentice.rl  # noqa: F401 - registers every learner
 
     folder = Path(path)
     file = folder / STATE_FILE
@@ -337,7 +335,7 @@ def load_learner(path: str | os.PathLike[str]) -> Learner:
         state = json.loads(file.read_text())
         if int(state.get("format_version", 1)) > FORMAT_VERSION:
             raise DataError(f"{file}: written by a newer apprentice; upgrade")
-        cls = LEARNERS[state["algo"]]
+        cls = registry.learner(state["algo"])
         config = config_from_json(cls.config_class, state["config"])
         seed, env_steps, n_updates = (
             int(state["seed"]),

@@ -7,7 +7,7 @@ Each algorithm subclasses :class:`OnPolicyLearner` and writes only its optimizer
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, ClassVar
 
 import gymnasium as gym
 import numpy as np
@@ -15,9 +15,11 @@ import torch
 from gymnasium.vector import VectorEnv
 from torch import nn
 
+from apprentice.config import check_fields
 from apprentice.errors import UserError
-from apprentice.nn.networks import build_network
+from apprentice.nn.networks import build_network, check_network_fields
 from apprentice.nn.torch_policy import TorchPolicy
+from apprentice.registry import Kind
 from apprentice.rl.common import (
     FlatParams,
     RewardFn,
@@ -26,8 +28,6 @@ from apprentice.rl.common import (
     RolloutCollector,
     RunningMeanStd,
     apply_reward_fn,
-    check_fields,
-    check_network_fields,
     gae,
     policy_sampler,
     schedule,
@@ -43,6 +43,8 @@ from apprentice.rl.learner import (
 @dataclass(frozen=True, kw_only=True)
 class OnPolicyConfig:
     """Settings every on-policy learner has."""
+
+    kind: ClassVar[Kind] = "learner"
 
     n_envs: int = 8
     """Environment copies stepped together (when the learner makes the env from an id)."""

@@ -258,6 +258,14 @@ def optimal_actions(Q: np.ndarray, *, atol: float = 1e-6) -> np.ndarray:
     return mask
 
 
+def expert_agreement(mdp: Any, policy: Policy) -> float:
+    """Share of states where ``policy``'s action is one the MDP's true reward makes optimal."""
+    _, Q = value_iteration(mdp.transitions, mdp.reward, mdp.discount)
+    best = optimal_actions(Q)
+    chosen = policy.act(np.arange(mdp.n_states), deterministic=True)
+    return float(best[np.arange(mdp.n_states), chosen].mean())
+
+
 def _check(
     P: np.ndarray | Dynamics, R: np.ndarray, discount: float, *, finite: bool = False
 ) -> tuple[Dynamics, np.ndarray]:

@@ -11,17 +11,22 @@ gradient-norm clipping and an optional early stop when the approximate KL exceed
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import ClassVar
 
 import torch
 
+from apprentice.config import check_fields
 from apprentice.errors import UserError
-from apprentice.rl.common import Rollout, check_fields, schedule, standardize
+from apprentice.registry import register
+from apprentice.rl.common import Rollout, schedule, standardize
 from apprentice.rl.onpolicy import OnPolicyConfig, OnPolicyLearner
 
 
 @dataclass(frozen=True, kw_only=True)
 class PPOConfig(OnPolicyConfig):
     """PPO settings (defaults tuned on CartPole-v1; see also :class:`OnPolicyConfig`)."""
+
+    algo: ClassVar[str] = "ppo"
 
     n_envs: int = 32
     n_steps: int = 32
@@ -77,7 +82,6 @@ def value_loss(
 class PPO(OnPolicyLearner):
     """PPO for Discrete, MultiDiscrete and Box actions; MLP or CNN encoders."""
 
-    algo = "ppo"
     config_class = PPOConfig
     config: PPOConfig
 
@@ -139,3 +143,11 @@ class PPO(OnPolicyLearner):
             fraction = ((ratio - 1).abs() > clip).float().mean().item()
             entropy = policy.head.entropy(params).mean().item()
         return kl, fraction, entropy
+
+
+register(
+    PPOConfig,
+    make=PPO,
+    summary="PPO (Schulman et al. 2017): policy optimisation with the clipped surrogate objective; the default expert.",
+    on_policy=True,
+)

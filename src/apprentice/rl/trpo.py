@@ -22,13 +22,15 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import NamedTuple
+from typing import ClassVar, NamedTuple
 
 import torch
 from torch import nn
 
+from apprentice.config import check_fields
 from apprentice.errors import UserError
-from apprentice.rl.common import FlatParams, Rollout, check_fields, standardize
+from apprentice.registry import register
+from apprentice.rl.common import FlatParams, Rollout, standardize
 from apprentice.rl.onpolicy import OnPolicyConfig, OnPolicyLearner
 
 
@@ -38,6 +40,8 @@ class TRPOConfig(OnPolicyConfig):
 
     ``learning_rate``, ``lr_schedule`` and ``max_grad_norm`` apply to the critic's Adam steps.
     """
+
+    algo: ClassVar[str] = "trpo"
 
     n_envs: int = 8
     n_steps: int = 128
@@ -198,7 +202,6 @@ def trust_region_step(
 class TRPO(OnPolicyLearner):
     """TRPO for Discrete, MultiDiscrete and Box actions; MLP or CNN encoders."""
 
-    algo = "trpo"
     config_class = TRPOConfig
     config: TRPOConfig
 
@@ -269,3 +272,11 @@ class TRPO(OnPolicyLearner):
             "step_fraction": step.step_fraction,
             "learning_rate": lr,
         }
+
+
+register(
+    TRPOConfig,
+    make=TRPO,
+    summary="TRPO (Schulman et al. 2015): natural-gradient steps inside a KL trust region; the GAIL paper's generator.",
+    on_policy=True,
+)

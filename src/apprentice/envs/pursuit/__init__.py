@@ -1,4 +1,4 @@
-"""The two-team pursuit game of seed 003: ``apprentice/PursuitEvasion-v0``.
+"""The two-team pursuit game of the pursuit-game thesis: ``apprentice/PursuitEvasion-v0``.
 
 Team Human (players with goals) against Team Computer (faster players with smaller capture
 windows) on a grid; rules in :class:`PursuitConfig` and :meth:`PursuitGame.step`. Views:

@@ -80,7 +80,7 @@ class _Team:
 
 
 class PursuitEvasionEnv(gym.Env[np.ndarray, np.ndarray]):
-    """``apprentice/PursuitEvasion-v0``: seed 003's collaborative-competitive game, one team.
+    """``apprentice/PursuitEvasion-v0``: the pursuit-game thesis's collaborative-competitive game, one team.
 
     Args:
         config: the rules (:class:`PursuitConfig`; the seed's experiment by default).

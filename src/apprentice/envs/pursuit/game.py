@@ -5,7 +5,7 @@
 envs of :mod:`apprentice.envs.pursuit` are thin views of it, so they all play one game.
 
 Coordinates: cells ``(x, y)`` with ``0 <= x < width``, ``0 <= y < height``, ``y`` growing
-downwards (south). Orientations ``0 E, 1 S, 2 W, 3 N`` (seed 003 §3.2); actions
+downwards (south). Orientations ``0 E, 1 S, 2 W, 3 N`` (the pursuit-game thesis's §3.2); actions
 ``0 stay, 1 turn left, 2 turn right, 3 move forward``. Players ``0 .. n_humans - 1`` are Team
 Human, the rest Team Computer.
 """
@@ -55,7 +55,7 @@ def _per_player(value: Any, n: int, name: str, pair: bool = False) -> tuple[Any,
 
 @dataclass(frozen=True, kw_only=True)
 class PursuitConfig:
-    """The game's rules; the defaults are seed 003's experiment (its Chapter 4 table).
+    """The game's rules; the defaults are the pursuit-game thesis's experiment (its Chapter 4 table).
 
     Capture windows are ``(depth, width)`` boxes aligned with the player's orientation: they
     start at the player's own row (its "base") and reach ``depth`` cells ahead of it, centred
@@ -98,7 +98,7 @@ class PursuitConfig:
     starts: tuple[tuple[int, int, int], ...] | None = None
     """Fixed start ``(x, y, orientation)`` of every player (humans first); None: random."""
     computer: str = "chase"
-    """Team Computer's strategy: ``chase`` (seed 003: each takes the shortest path to its
+    """Team Computer's strategy: ``chase`` (the pursuit-game thesis: each takes the shortest path to its
     nearest human) or ``collaborative`` (one baits, the others close in from outside the
     human's window, as its Figure 3.1)."""
     human: str = "evader"
@@ -486,7 +486,7 @@ class PursuitGame:
 
     # ---------------------------------------------------------------- observation
     def observe(self) -> np.ndarray:
-        """The effective state of seed 003 §3.2 with the l1 distances of its footnote 3.
+        """The effective state of the pursuit-game thesis's §3.2 with the l1 distances of its footnote 3.
 
         Per game, float32, in this order (see :func:`observation_names`): each player's
         ``x, y, orientation, captured``; each human's ``goal x, goal y, home``; each human's

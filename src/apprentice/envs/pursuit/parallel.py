@@ -2,7 +2,7 @@
 
 Agents ``human_0 .. human_{n_H-1}`` and ``computer_0 .. computer_{n_C-1}``, each with
 ``Discrete(4)`` actions and the full state as its observation (everything is visible to everyone,
-seed 003 §3.1). Rewards are each player's own (see :meth:`PursuitGame.step`). A player leaves
+the pursuit-game thesis's §3.1). Rewards are each player's own (see :meth:`PursuitGame.step`). A player leaves
 ``agents`` after the step in which it is captured or reaches its goal (``terminated``); when a
 team wins, every remaining player is terminated; when time runs out, truncated.
 """

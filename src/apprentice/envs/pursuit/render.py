@@ -1,4 +1,4 @@
-"""Drawing a pursuit game in the spirit of seed 003's figures (pygame, imported lazily).
+"""Drawing a pursuit game in the spirit of the pursuit-game thesis's figures (pygame, imported lazily).
 
 Humans are red triangles and computers green ones, pointing where they face, with their index
 beside them in yellow; captured players turn yellow; each active player's capture window is a

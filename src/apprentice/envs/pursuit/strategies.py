@@ -1,13 +1,13 @@
 """Scripted players of the pursuit game: Team Computer's strategies and a human-team evader.
 
-Every strategy is a batched function of observations (the state is fully visible, seed 003
+Every strategy is a batched function of observations (the state is fully visible, the pursuit-game thesis
 §3.1), so any of them, or any trained policy's ``act``, can play either side of the env.
 They plan with exact shortest paths: for each kind of player (speed, window) and each target
 cell, a table of the fewest actions from every pose ``(x, y, orientation)`` to a pose that
 has the target in its capture window (``capture``) or stands on it (``reach``), filled by
 dynamic programming over the ``w * h * 4`` poses and cached.
 
-- :func:`chase` (seed 003's computer team): each computer player takes the shortest path to
+- :func:`chase` (the pursuit-game thesis's computer team): each computer player takes the shortest path to
   capture its nearest human player (l1 distance, ties to the lower index).
 - :func:`collaborative` (its Figure 3.1): per targeted human, the computer player nearest it is
   the bait and heads for the cell just beyond the front of the human's window; the others close
@@ -140,7 +140,7 @@ def _threat(
 
 
 def chase(config: PursuitConfig) -> Strategy:
-    """Seed 003's Team Computer: each player takes the shortest path to its nearest human."""
+    """The pursuit-game thesis's Team Computer: each player takes the shortest path to its nearest human."""
     plan, nh = _Planner(config), config.n_humans
 
     def act(obs: np.ndarray) -> np.ndarray:
@@ -160,7 +160,7 @@ def chase(config: PursuitConfig) -> Strategy:
 
 
 def collaborative(config: PursuitConfig) -> Strategy:
-    """Bait and hunters (seed 003 Figure 3.1); see the module docs."""
+    """Bait and hunters (the pursuit-game thesis's Figure 3.1); see the module docs."""
     plan, nh = _Planner(config), config.n_humans
     windows = config.windows
 

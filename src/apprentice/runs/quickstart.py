@@ -6,6 +6,7 @@ a table of returns, expert-normalized scores and wall times (and TensorBoard eve
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import time
 from dataclasses import asdict, dataclass
@@ -14,13 +15,16 @@ from typing import Any
 
 from gymnasium.vector import VectorEnv
 
+from apprentice import registry
 from apprentice.data import Dataset, check_dataset, collect, load_dataset, save_dataset
 from apprentice.envs import make_vec
 from apprentice.errors import UserError
 from apprentice.eval import References, evaluate
 from apprentice.experts import resolve_expert
 from apprentice.nn import Policy, RandomPolicy
+from apprentice.registry import Algorithm, Task
 from apprentice.runlog import RunLog
+from apprentice.runs.imitation import build_learner, fit, settings
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -40,11 +44,16 @@ class QuickstartConfig:
     n_demos: int = 10
     """Number of expert episodes recorded as demonstrations."""
 
-    dagger_rounds: int = 2
-    """DAgger rounds after its initial behaviour cloning."""
+    imitators: tuple[str, ...] = ("bc", "dagger", "gail", "airl")
+    """The imitation learners compared, each with its defaults but for ``rounds`` and
+    ``learner_steps``."""
 
-    adversarial_steps: int = 300_000
-    """Generator env steps of GAIL and AIRL, which learn from the first demonstration only."""
+    rounds: int = 2
+    """Rounds of the learners that ask the expert to label (DAgger), after their initial BC."""
+
+    learner_steps: int = 300_000
+    """Env steps of the RL learner of those that drive one (GAIL, AIRL), which learn from the
+    first demonstration alone."""
 
     eval_episodes: int = 50
     """Episodes per policy evaluation."""
@@ -64,12 +73,13 @@ def run_quickstart(config: QuickstartConfig, *, progress: bool = True) -> dict[s
 
     The same is written to ``out/results.json``; TensorBoard events go to ``out/runs``.
     """
-    sizes = (config.n_demos, config.eval_episodes, config.expert_steps, config.dagger_rounds)
-    if min(*sizes, config.adversarial_steps) < 1:
+    sizes = (config.n_demos, config.eval_episodes, config.expert_steps, config.rounds)
+    if min(*sizes, config.learner_steps) < 1:
         raise UserError(
-            "quickstart: n_demos, eval_episodes, expert_steps, dagger_rounds and "
-            "adversarial_steps must be at least 1"
+            "quickstart: n_demos, eval_episodes, expert_steps, rounds and learner_steps must be "
+            "at least 1"
         )
+    imitators = [registry.get(name, "imitation", "reward") for name in config.imitators]
     out = Path(config.out)
     out.mkdir(parents=True, exist_ok=True)
     env = make_vec(config.env_id, config.n_envs)
@@ -110,7 +120,7 @@ def run_quickstart(config: QuickstartConfig, *, progress: bool = True) -> dict[s
             policies: list[tuple[str, Policy, float]] = [
                 ("random", RandomPolicy(obs_space, act_space, seed=config.seed), 0.0),
                 ("expert", expert, expert_train_s),
-                *_imitators(config, dataset, expert, env, log, progress),
+                *_imitators(config, imitators, dataset, expert, log, progress),
             ]
             results = []
             for name, policy, train_time in policies:
@@ -162,34 +172,45 @@ def run_quickstart(config: QuickstartConfig, *, progress: bool = True) -> dict[s
 
 def _imitators(
     config: QuickstartConfig,
+    imitators: list[Algorithm],
     dataset: Dataset,
     expert: Policy,
-    env: VectorEnv,
     log: RunLog,
     progress: bool,
 ) -> list[tuple[str, Policy, float]]:
-    """BC and DAgger on the demonstrations, GAIL and AIRL on the first; saved to out/NAME.
+    """Each imitation learner trained (and saved to out/NAME; a learned reward to out/NAME-reward).
 
-    GAIL's and AIRL's learned rewards are saved to out/NAME-reward.
+    Those that label in rounds get ``config.rounds`` rounds on ``config.n_envs`` env copies;
+    those that drive an RL learner learn from the first demonstration alone, for
+    ``config.learner_steps`` env steps.
     """
-    from apprentice.il import BC, DAggerConfig, airl, dagger, gail
-
     out = Path(config.out)
-    start = time.perf_counter()
-    bc = BC(dataset.metadata.observation_space, dataset.metadata.action_space, seed=config.seed)
-    bc.fit(dataset, log=log, progress=progress)
-    bc_s = time.perf_counter() - start
-    rounds = DAggerConfig(rounds=config.dagger_rounds, n_envs=env.num_envs)
-    result = dagger(env, dataset, expert, rounds, seed=config.seed, progress=progress)
-    trained = [("bc", bc.policy, bc_s), ("dagger", result.policy, result.train_s)]
-    one = dataset.take(1)
-    for name, run in (("gail", gail), ("airl", airl)):
-        # the env id, not the 8-copy env: the generator steps its own n_envs (32 for PPO)
-        adv = run(config.env_id, one, config.adversarial_steps, seed=config.seed, progress=progress)
-        adv.reward.save(out / f"{name}-reward", overwrite=(out / f"{name}-reward").is_dir())
-        trained.append((name, adv.policy, adv.train_s))
-    for name, policy, _ in trained:
-        policy.save(out / name, overwrite=(out / name / "config.json").is_file())
+    meta = dataset.metadata
+    trained = []
+    for algorithm in imitators:
+        own = {f.name for f in dataclasses.fields(algorithm.config)}
+        given = {"rounds": config.rounds, "n_envs": config.n_envs} if algorithm.needs_expert else {}
+        settings_ = settings(algorithm, [f"{k}={v}" for k, v in given.items() if k in own])
+        learner = build_learner(
+            algorithm, settings_, (), seed=config.seed, observation_space=meta.observation_space
+        )
+        task = Task(
+            env_id=config.env_id,
+            demos=dataset.take(1) if learner is not None else dataset,
+            seed=config.seed,
+            expert=expert if algorithm.needs_expert else None,
+            learner=learner,
+            steps=config.learner_steps,
+            log=log,
+            progress=progress,
+        )
+        result, train_s = fit(algorithm, settings_, task)
+        name = algorithm.name
+        result.policy.save(out / name, overwrite=(out / name / "config.json").is_file())
+        if result.reward is not None:
+            folder = out / f"{name}-reward"
+            result.reward.save(folder, overwrite=folder.is_dir())
+        trained.append((name, result.policy, train_s))
     return trained
 
 
@@ -197,12 +218,10 @@ def _expert(
     config: QuickstartConfig, env: VectorEnv, out: Path, progress: bool
 ) -> tuple[Policy, float]:
     """The demonstrator and the seconds spent training it (an RL expert is saved to out/expert)."""
-    from apprentice.rl import LEARNERS
-
     obs_space, act_space = env.single_observation_space, env.single_action_space
-    if config.expert not in LEARNERS:
+    if config.expert not in registry.names("learner"):
         return resolve_expert(config.expert, obs_space, act_space, seed=config.seed), 0.0
-    learner = LEARNERS[config.expert](seed=config.seed)
+    learner = registry.learner(config.expert)(seed=config.seed)
     start = time.perf_counter()
     policy = learner.learn(config.env_id, config.expert_steps, progress=progress)
     train_s = time.perf_counter() - start

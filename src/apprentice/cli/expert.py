@@ -1,0 +1,101 @@
+"""``apprentice expert``: train an RL expert into a run folder, list a learner's settings.
+
+Built from the algorithm registry when the group is first used (:func:`build`), so that the
+learners listed are the ones registered.
+"""
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from apprentice import registry
+from apprentice.cli.common import (
+    EnvId,
+    JsonOut,
+    Overrides,
+    Overwrite,
+    Quiet,
+    RunSeed,
+    check_json,
+    console,
+    err_console,
+    print_fields,
+    write_json,
+)
+from apprentice.config import describe_fields
+from apprentice.runs.expert import DEFAULT_STEPS, ExpertArgs, train_expert
+
+
+def build() -> typer.Typer:
+    """The ``expert`` verbs, with the learners the registry holds."""
+    learners = ", ".join(registry.names("learner"))
+    app = typer.Typer(no_args_is_help=True)
+
+    @app.command("train")
+    def train(
+        env: EnvId,
+        out: Annotated[
+            Path, typer.Option(help="Run folder: policy/, checkpoint/, runs/, train.json.")
+        ],
+        algo: Annotated[
+            str | None, typer.Option(help=f"The RL learner: {learners} \\[default: ppo].")
+        ] = None,
+        steps: Annotated[
+            int | None,
+            typer.Option(
+                min=1, help=f"Environment steps to train for \\[default: {DEFAULT_STEPS}]."
+            ),
+        ] = None,
+        set_: Overrides = None,
+        seed: RunSeed = None,
+        resume: Annotated[
+            bool, typer.Option(help="Finish the interrupted run whose checkpoint is in --out.")
+        ] = False,
+        overwrite: Overwrite = False,
+        checkpoint_every: Annotated[
+            int, typer.Option(min=1, help="Save a resumable checkpoint every this many steps.")
+        ] = 50_000,
+        eval_episodes: Annotated[
+            int, typer.Option(min=1, help="Episodes of the final evaluation.")
+        ] = 20,
+        reward: Annotated[
+            Path | None,
+            typer.Option(
+                help="A learned reward folder (a gail, airl or IRL run's reward/) to train on "
+                "instead of the env's reward; the evaluation still reports the env's return."
+            ),
+        ] = None,
+        json_out: JsonOut = None,
+        quiet: Quiet = False,
+    ) -> None:
+        """Train an RL expert on the environment's reward (or a learned one); policy in OUT/policy."""
+        check_json(json_out)
+        args = ExpertArgs(
+            env=env,
+            algo=algo,
+            steps=steps,
+            seed=seed,
+            overrides=tuple(set_ or ()),
+            reward=None if reward is None else str(reward),
+            checkpoint_every=checkpoint_every,
+            eval_episodes=eval_episodes,
+        )
+        try:
+            result = train_expert(args, out, resume=resume, overwrite=overwrite, progress=not quiet)
+        except KeyboardInterrupt:
+            if (out / "checkpoint" / "learner.json").is_file():
+                err_console.print(
+                    f"interrupted; the run continues from its last checkpoint with "
+                    f"`apprentice expert train {env} --out {out} --resume`"
+                )
+            raise
+        console.print(result.summary())
+        write_json(result.to_dict(), json_out)
+
+    @app.command("config")
+    def config(algo: Annotated[str, typer.Argument(help=f"An RL learner: {learners}.")]) -> None:
+        """List a learner's config fields with their defaults (set them with --set)."""
+        print_fields(f"{algo} config", describe_fields(registry.get(algo, "learner").config))
+
+    return app
