@@ -169,7 +169,7 @@ def demos(workdir: Path) -> tuple[Path, Completed, Any]:
 
 
 def test_help_lists_verbs_in_flow_order(tmp_path: Path) -> None:
-    proc = ok(run_cli("--help", cwd=tmp_path))
+    proc = ok(run_process("--help", cwd=tmp_path))  # the console script itself, as a shell runs it
     assert "Usage: apprentice" in proc.stdout
     commands = proc.stdout.split("Commands", 1)[1]
     verbs = re.findall(r"^│ (\w+)\s", commands, re.MULTILINE)
@@ -581,6 +581,59 @@ def test_user_mistake_is_one_line_exit_2(
 def _replace(group: Any, name: str, data: np.ndarray) -> None:
     del group[name]
     group.create_dataset(name, data=data)
+
+
+@pytest.mark.parametrize(
+    ("field", "value"),
+    [("observations", np.nan), ("observations", np.inf), ("actions", 7), ("rewards", np.nan)],
+)
+def test_every_verb_that_reads_demonstrations_refuses_values_no_learner_can_use(
+    tmp_path: Path, field: str, value: float
+) -> None:
+    import h5py
+
+    folder, saved = tmp_path / "demos", tmp_path / "saved-run"
+    ok(collect(tmp_path, folder, episodes=2))
+    budget = ("--set", "epochs=1", "--eval-episodes", "1")
+    ok(
+        run_cli(
+            "train", "bc", "CartPole-v1", "--demos", folder, "--out", saved, *budget, cwd=tmp_path
+        )
+    )
+    with h5py.File(folder / "data" / "main_data.hdf5", "r+") as h5:
+        data = h5["episode_1"][field][()]
+        data[3] = value
+        _replace(h5["episode_1"], field, data)
+    before = {p.relative_to(tmp_path): p.stat().st_mtime_ns for p in tmp_path.rglob("*")}
+    verbs = [
+        ["train", "bc", "CartPole-v1", "--demos", folder, "--out", tmp_path / "bc"],
+        ["train", "bc", "CartPole-v1", "--demos", folder, "--out", saved, "--overwrite"],
+        ["train", "gail", "CartPole-v1", "--demos", folder, "--out", tmp_path / "gail"],
+        ["train", "dagger", "CartPole-v1", "--demos", folder, "--out", tmp_path / "dagger"],
+        ["demos", "info", folder],
+        ["demos", "export", folder, "--out", tmp_path / "x.npz"],
+        ["demos", "filter", folder, "--min-return", "0", "--out", tmp_path / "kept"],
+    ]
+    for args in verbs:
+        line = assert_user_error(run_cli(*args, cwd=tmp_path))
+        assert f"{folder}, episode 1: {field}:" in line, line
+        assert "demos check" in line
+    assert {p.relative_to(tmp_path): p.stat().st_mtime_ns for p in tmp_path.rglob("*")} == before
+    # demos check still lists every problem
+    assert run_cli("demos", "check", folder, cwd=tmp_path).returncode == 2
+
+
+def test_import_of_a_file_that_is_no_npz_is_one_line(tmp_path: Path) -> None:
+    for name, content in (("zip.npz", b"PK\x03\x04 truncated"), ("text.npz", b"obs,actions\n")):
+        (tmp_path / name).write_bytes(content)
+        args = ("demos", "import", tmp_path / name, "--env", "CartPole-v1", "--out", "x")
+        line = assert_user_error(run_cli(*args, cwd=tmp_path))
+        assert name in line and "not a readable .npz" in line
+    assert not (tmp_path / "x").exists()
+    proc = run_process(
+        "demos", "import", tmp_path / "zip.npz", "--env", "CartPole-v1", "--out", "x", cwd=tmp_path
+    )
+    assert_user_error(proc)  # the console script itself: one line, exit 2, no traceback
 
 
 def test_check_names_every_problem(tmp_path: Path) -> None:

@@ -19,6 +19,20 @@ ACTION_SPACES = {
 }
 
 
+def test_a_run_folder_loads_as_its_policy(tmp_path):
+    policy = TorchPolicy(OBS, ACTION_SPACES["discrete"], hidden_sizes=(8,), seed=1)
+    policy.save(tmp_path / "run" / "policy")  # what `apprentice expert train --out run` leaves
+    (tmp_path / "run" / "train.json").write_text("{}")
+    obs = np.random.default_rng(0).uniform(-1, 1, (16, 3)).astype(np.float32)
+    loaded = load_policy(tmp_path / "run")
+    np.testing.assert_array_equal(
+        policy.act(obs, deterministic=True), loaded.act(obs, deterministic=True)
+    )
+    with pytest.raises(UserError, match="empty"):
+        (tmp_path / "empty").mkdir()
+        load_policy(tmp_path / "empty")
+
+
 @pytest.mark.parametrize("name", ACTION_SPACES)
 def test_torch_policy_save_load_gives_identical_actions(tmp_path, name):
     act_space = ACTION_SPACES[name]

@@ -285,3 +285,21 @@ def test_parse_overrides_types_optional_and_tuple_fields() -> None:
     }
     with pytest.raises(UserError, match="not a valid"):
         parse_overrides(DeepMaxEntConfig, ["discount=high"])
+
+
+def test_auto_threads_gives_a_cnn_every_core_up_to_the_cap(monkeypatch) -> None:
+    import os
+
+    from apprentice.rl.learner import auto_threads
+
+    cores = len(os.sched_getaffinity(0))
+    monkeypatch.delenv("APPRENTICE_THREADS", raising=False)
+    assert auto_threads("mlp") == 1 and auto_threads("cnn") == cores
+    monkeypatch.setenv("APPRENTICE_THREADS", "1")
+    assert auto_threads("cnn") == 1 and auto_threads("mlp") == 1
+    monkeypatch.setenv("APPRENTICE_THREADS", "64")
+    assert auto_threads("small-cnn") == cores
+    for bad in ("two", "0"):
+        monkeypatch.setenv("APPRENTICE_THREADS", bad)
+        with pytest.raises(UserError, match="APPRENTICE_THREADS"):
+            auto_threads("cnn")

@@ -314,13 +314,32 @@ def torch_threads(n: int) -> Iterator[None]:
             torch.set_num_threads(old)
 
 
+THREADS_VARIABLE = "APPRENTICE_THREADS"
+"""Environment variable capping the threads :func:`auto_threads` gives (several runs at once)."""
+
+
 def auto_threads(network: str) -> int:
     """Torch threads to train ``network`` with: one for an MLP, every core for a CNN.
 
     Small networks run faster on one thread than on several (measured on 2 cores); the count
-    does not follow ``torch.get_num_threads()``, which the CLI sets to one for acting.
+    does not follow ``torch.get_num_threads()``, which the CLI sets to one for acting. "Every
+    core" is the cores this process may run on, at most ``APPRENTICE_THREADS`` when that is
+    set: several runs sharing a machine each take a share instead of all of it (a CNN trained
+    on 2 threads beside another busy process took 1.8x the time it took on 1).
     """
-    return 1 if network == "mlp" else max(1, os.cpu_count() or 1)
+    if network == "mlp":
+        return 1
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    cap = os.environ.get(THREADS_VARIABLE, "")
+    if cap.strip():
+        try:
+            limit = int(cap)
+        except ValueError:
+            raise UserError(f"{THREADS_VARIABLE}={cap!r}: give a whole number of threads") from None
+        if limit < 1:
+            raise UserError(f"{THREADS_VARIABLE}={cap!r}: give at least 1 thread")
+        return max(1, min(cores or 1, limit))
+    return max(1, cores or 1)
 
 
 def load_learner(path: str | os.PathLike[str]) -> Learner:
