@@ -22,13 +22,17 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass
+from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
 
+from apprentice.data.rollout import bind_to
+from apprentice.envs import make
 from apprentice.envs.driving import car_state, centerline, lap_length, project
 from apprentice.errors import UserError
+from apprentice.eval.evaluate import recorded
 
 __all__ = [
     "DrivenEpisode",
@@ -188,8 +192,6 @@ def drive(
     ``apprentice/LaneFollowing-v0``'s held-out tracks). The Duckietown thesis's figures are
     ``summarize_driving([e.metrics for e in drive(...)])`` over 5 episodes.
     """
-    from apprentice.eval.evaluate import recorded
-
     return recorded(
         policy,
         env_id,
@@ -219,12 +221,7 @@ def render_episode(
 
     Returns the episode's driving metrics when the env is a CarRacing one, else None.
     """
-    from pathlib import Path
-
     from PIL import Image
-
-    from apprentice.data.rollout import bind_to
-    from apprentice.envs import make
 
     target = Path(path)
     if target.suffix.lower() != ".gif":

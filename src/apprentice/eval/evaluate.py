@@ -12,7 +12,9 @@ from gymnasium.vector import VectorEnv
 
 from apprentice.data.rollout import SupportsAct, collect
 from apprentice.data.types import Trajectory
+from apprentice.envs import make_vec
 from apprentice.errors import UserError
+from apprentice.nn.policy import RandomPolicy
 
 SUCCESS_KEYS = ("is_success", "success", "win", "won")
 """Keys of an episode's last ``info`` read as success (the first one present is used)."""
@@ -160,8 +162,6 @@ def recorded(
     wrapped in ``recorder``, which puts the episode's record there; ``env_kwargs`` go to
     ``gymnasium.make``. Episodes are seeded as :func:`apprentice.data.collect` seeds them.
     """
-    from apprentice.envs import make_vec
-
     if episodes < 1:
         raise UserError(f"evaluate: episodes must be at least 1, got {episodes}")
     venv = make_vec(
@@ -198,8 +198,6 @@ def measure_references(
 
     ``deterministic``: the expert takes its most likely actions (the random policy samples).
     """
-    from apprentice.nn.policy import RandomPolicy
-
     if isinstance(env, VectorEnv):
         obs_space, act_space = env.single_observation_space, env.single_action_space
     else:

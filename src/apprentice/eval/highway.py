@@ -17,6 +17,7 @@ import numpy as np
 
 from apprentice.envs.highway import highway_sim, is_merge, on_ramp
 from apprentice.errors import UserError
+from apprentice.eval.evaluate import recorded
 
 __all__ = [
     "HighwayMetrics",
@@ -185,8 +186,6 @@ def drive_highway(
     for highway-env's settings). Episodes are seeded as :func:`apprentice.data.collect` seeds
     them from ``seed``.
     """
-    from apprentice.eval.evaluate import recorded
-
     rows = recorded(
         policy,
         env_id,

@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 
 from apprentice.errors import UserError
+from apprentice.rl.planning import value_iteration
 
 # Arrow directions (dx, dy in the image's data coordinates, rows down) of the grid worlds' actions: up, down, left,
 # right; stay is drawn as a dot.
@@ -44,8 +45,6 @@ def grid_maps(
     the value map is the optimal value under it (the MDP's discount), the arrows the policy
     optimal under it.
     """
-    from apprentice.rl.planning import value_iteration
-
     if mdp.grid_shape is None:
         raise UserError("grid_maps: the MDP is not a grid (no grid_shape)")
     rows, cols = mdp.grid_shape

@@ -29,7 +29,7 @@ from __future__ import annotations
 import dataclasses
 import time
 from abc import ABC, abstractmethod
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
@@ -46,8 +46,13 @@ from apprentice.errors import UserError
 from apprentice.il.bc import BCConfig, check_bc, warm_start
 from apprentice.nn.networks import check_network_fields
 from apprentice.nn.policy import Policy
-from apprentice.registry import Kind, Task, Trained
-from apprentice.rewards.discriminator import REWARD_FORMS, Discriminator, discriminator_loss
+from apprentice.registry import Algorithm, Kind, Task, Trained, register
+from apprentice.rewards.discriminator import (
+    REWARD_FORMS,
+    Discriminator,
+    discriminator_loss,
+    reward_from_logits,
+)
 from apprentice.rewards.learned import LearnedReward
 from apprentice.rl.common import check_spaces
 from apprentice.rl.learner import Callback, Learner
@@ -309,14 +314,10 @@ class Adversarial(ABC):
 
     def reward_offset(self) -> float:
         """``form(z_abs)``: the absorbing state's reward, which every reward is measured from."""
-        from apprentice.rewards.discriminator import reward_from_logits
-
         return float(reward_from_logits(self.z_abs.detach(), self.config.reward))
 
     def _rewards(self, rows: Rows) -> torch.Tensor:
         """The generator's rewards for the rollout's ``rows``."""
-        from apprentice.rewards.discriminator import reward_from_logits
-
         return reward_from_logits(self.logits(rows), self.config.reward) - self.reward_offset()
 
     # -- the loop ---------------------------------------------------------------------------
@@ -433,13 +434,13 @@ class Adversarial(ABC):
         )
 
 
-def check(config: AdversarialConfig, env_id: str, demos: Dataset) -> None:
+def _check(config: AdversarialConfig, env_id: str, demos: Dataset) -> None:
     """The run contract's ``check``: a BC warm start's settings fit the demonstrations."""
     if config.bc is not None:
         check_bc(config.bc, demos.metadata)
 
 
-def trainer(cls: type[Adversarial]) -> Callable[[AdversarialConfig, Task], Trained]:
+def _trainer(cls: type[Adversarial]) -> Callable[[AdversarialConfig, Task], Trained]:
     """The run contract's ``make(config, task)`` for the adversarial algorithm ``cls``.
 
     The generator is ``task.learner`` (built by :func:`build_generator` when None), stepping
@@ -474,3 +475,22 @@ def trainer(cls: type[Adversarial]) -> Callable[[AdversarialConfig, Task], Train
         )
 
     return train
+
+
+def register_adversarial(
+    cls: type[Adversarial], *, summary: str, presets: Mapping[str, tuple[str, ...]] | None = None
+) -> Algorithm:
+    """Register the adversarial algorithm ``cls`` (its config class names it).
+
+    The run builds its generator (:func:`build_generator`, changed by ``--set learner.*``)
+    and gives it :data:`DEFAULT_STEPS` env steps unless ``--steps`` says otherwise.
+    """
+    return register(
+        cls.config_class,
+        make=_trainer(cls),
+        summary=summary,
+        check=_check,
+        learner=build_generator,
+        learner_steps=DEFAULT_STEPS,
+        presets=presets,
+    )

@@ -31,16 +31,12 @@ from torch import nn
 
 from apprentice.errors import UserError
 from apprentice.il.adversarial import (
-    DEFAULT_STEPS,
     Adversarial,
     AdversarialConfig,
     Rows,
-    build_generator,
-    check,
-    trainer,
+    register_adversarial,
 )
 from apprentice.nn.torch_policy import TorchPolicy
-from apprentice.registry import register
 from apprentice.rewards.discriminator import Discriminator
 from apprentice.rewards.learned import LearnedReward
 
@@ -108,12 +104,8 @@ airl = AIRL.train
 """Run AIRL for ``total_steps`` generator env steps (see :meth:`Adversarial.train`)."""
 
 
-register(
-    AIRLConfig,
-    make=trainer(AIRL),
+register_adversarial(
+    AIRL,
     summary="AIRL (Fu et al. 2018): adversarial inverse RL; its reward g(s) lands in OUT/reward, "
     "ready for `apprentice expert train ENV --reward OUT/reward`.",
-    check=check,
-    learner=build_generator,
-    learner_steps=DEFAULT_STEPS,
 )

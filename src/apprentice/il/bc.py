@@ -60,8 +60,8 @@ class BCConfig:
 
     The recipe is the Duckietown thesis's, but its step size, batch and patience (1e-4, 32, 20) were chosen
     for tens of thousands of camera frames. The defaults here are tuned on classic-control
-    demonstrations (hundreds to thousands of pairs, ``benchmarks/bc_dagger.py``); set seed
-    004's for large image datasets.
+    demonstrations (hundreds to thousands of pairs, ``benchmarks/bc_dagger.py``); set the
+    Duckietown thesis's for large image datasets.
     """
 
     algo: ClassVar[str] = "bc"

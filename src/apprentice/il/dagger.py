@@ -28,11 +28,11 @@ from gymnasium.vector import VectorEnv
 from apprentice.config import check_fields
 from apprentice.data.dataset import Dataset, concatenate
 from apprentice.errors import UserError
-from apprentice.il.bc import BC, IMAGE_PRESET, BCConfig, BCReport, check_bc
-from apprentice.il.interactive import InteractiveResult, RoundCallback, run_rounds, trainer
+from apprentice.il.bc import BC, IMAGE_PRESET, BCConfig, BCReport
+from apprentice.il.interactive import InteractiveResult, RoundCallback, register_rounds, run_rounds
 from apprentice.nn.policy import Policy
 from apprentice.nn.torch_policy import TorchPolicy
-from apprentice.registry import Kind, register
+from apprentice.registry import Kind
 from apprentice.runlog import RunLog
 
 BETA_SCHEDULES = ("constant", "linear", "exponential")
@@ -153,13 +153,11 @@ def dagger(
     )
 
 
-register(
+register_rounds(
     DAggerConfig,
-    make=trainer(dagger),
-    summary="DAgger (Ross et al. 2011): the learner drives, the expert labels the states it visits, all data is aggregated and the policy retrained each round.",
-    check=lambda config, env_id, demos: check_bc(config.bc, demos.metadata),
-    needs_expert=True,
-    resumable=True,
+    dagger,
+    summary="DAgger (Ross et al. 2011): the learner drives, the expert labels the states it "
+    "visits, all data is aggregated and the policy retrained each round.",
     presets={
         "lane-following": (
             "rounds=3",

@@ -16,16 +16,12 @@ import torch
 
 from apprentice.config import check_fields
 from apprentice.il.adversarial import (
-    DEFAULT_STEPS,
     Adversarial,
     AdversarialConfig,
     Rows,
-    build_generator,
-    check,
-    trainer,
+    register_adversarial,
 )
 from apprentice.il.bc import IMAGE_PRESET
-from apprentice.registry import register
 from apprentice.rewards.discriminator import gradient_penalty
 from apprentice.rewards.learned import LearnedReward
 
@@ -85,14 +81,10 @@ gail = GAIL.train
 """Run GAIL for ``total_steps`` generator env steps (see :meth:`Adversarial.train`)."""
 
 
-register(
-    GAILConfig,
-    make=trainer(GAIL),
+register_adversarial(
+    GAIL,
     summary="GAIL (Ho & Ermon 2016): an RL learner (PPO by default) trained on a discriminator's "
     "judgement of its transitions against the demonstrations; the reward lands in OUT/reward.",
-    check=check,
-    learner=build_generator,
-    learner_steps=DEFAULT_STEPS,
     presets={
         # warm-started by the lane-following BC, with a replay buffer and a gentle PPO
         # generator on 4 CarRacing copies (benchmarks/lane_following.py)

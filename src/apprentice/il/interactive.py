@@ -37,11 +37,11 @@ from apprentice.data.rollout import bind_to
 from apprentice.data.types import Trajectory
 from apprentice.envs import make_vec
 from apprentice.errors import DataError, UserError
-from apprentice.il.bc import BCReport, fit_threads
+from apprentice.il.bc import BCReport, check_bc, fit_threads
 from apprentice.nn.policy import Policy, load_policy
 from apprentice.nn.torch_policy import TorchPolicy
 from apprentice.progress import Progress
-from apprentice.registry import Task, Trained
+from apprentice.registry import Algorithm, Task, Trained, register
 from apprentice.rl.common import Rollout, RolloutCollector, as_vector_env, check_spaces
 from apprentice.rl.learner import torch_threads
 from apprentice.runlog import RunLog
@@ -361,7 +361,7 @@ def _rollout_figures(stats: Mapping[str, float]) -> dict[str, float]:
     }
 
 
-def trainer(
+def _trainer(
     run: Callable[..., InteractiveResult],
 ) -> Callable[[Any, Task], Trained]:
     """The run contract's ``make(config, task)`` for DAgger or SMILe (``run``).
@@ -395,3 +395,26 @@ def trainer(
         )
 
     return train
+
+
+def register_rounds(
+    config: type[Any],
+    run: Callable[..., InteractiveResult],
+    *,
+    summary: str,
+    presets: Mapping[str, tuple[str, ...]] | None = None,
+) -> Algorithm:
+    """Register ``run`` (DAgger or SMILe), whose ``config`` class names it.
+
+    The run hands it the expert that labels and a folder for its rounds (``--resume``); its
+    round's BC settings (``config.bc``) are checked against the demonstrations first.
+    """
+    return register(
+        config,
+        make=_trainer(run),
+        summary=summary,
+        check=lambda cfg, env_id, demos: check_bc(cfg.bc, demos.metadata),
+        needs_expert=True,
+        resumable=True,
+        presets=presets,
+    )

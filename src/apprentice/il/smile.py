@@ -27,12 +27,12 @@ from gymnasium.vector import VectorEnv
 from apprentice.config import check_fields
 from apprentice.data.dataset import Dataset
 from apprentice.errors import UserError
-from apprentice.il.bc import BC, BCConfig, BCReport, check_bc
-from apprentice.il.interactive import InteractiveResult, RoundCallback, run_rounds, trainer
+from apprentice.il.bc import BC, BCConfig, BCReport
+from apprentice.il.interactive import InteractiveResult, RoundCallback, register_rounds, run_rounds
 from apprentice.nn.mixture import MixturePolicy
 from apprentice.nn.policy import Policy
 from apprentice.nn.torch_policy import TorchPolicy
-from apprentice.registry import Kind, register
+from apprentice.registry import Kind
 from apprentice.runlog import RunLog
 
 
@@ -121,11 +121,9 @@ def smile(
     )
 
 
-register(
+register_rounds(
     SMILeConfig,
-    make=trainer(smile),
-    summary="Policy aggregation (SMILe, Ross & Bagnell 2010): each round's policy is trained on that round's labels and blended into a mixture with the previous ones.",
-    check=lambda config, env_id, demos: check_bc(config.bc, demos.metadata),
-    needs_expert=True,
-    resumable=True,
+    smile,
+    summary="Policy aggregation (SMILe, Ross & Bagnell 2010): each round's policy is trained on "
+    "that round's labels and blended into a mixture with the previous ones.",
 )

@@ -57,16 +57,13 @@ import torch
 from apprentice.data.dataset import Dataset
 from apprentice.errors import UserError
 from apprentice.il.adversarial import (
-    DEFAULT_STEPS,
     Adversarial,
     AdversarialConfig,
     Rows,
-    build_generator,
-    check,
-    trainer,
+    register_adversarial,
 )
 from apprentice.nn.torch_policy import TorchPolicy
-from apprentice.registry import Kind, register
+from apprentice.registry import Kind
 from apprentice.rewards.discriminator import Discriminator
 from apprentice.rewards.learned import LearnedReward
 from apprentice.rl.learner import Learner
@@ -204,12 +201,8 @@ gcl = GCL.train
 """Run GCL for ``total_steps`` generator env steps (see :meth:`Adversarial.train`)."""
 
 
-register(
-    GCLConfig,
-    make=trainer(GCL),
+register_adversarial(
+    GCL,
     summary="Guided cost learning (Finn et al. 2016): sample-based MaxEnt IRL with an RL learner "
     "(PPO) in the loop, for tasks with unknown dynamics such as CartPole-v1.",
-    check=check,
-    learner=build_generator,
-    learner_steps=DEFAULT_STEPS,
 )

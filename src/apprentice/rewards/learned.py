@@ -12,13 +12,15 @@ from __future__ import annotations
 import copy
 import os
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 import torch
 
 from apprentice.errors import DataError, UserError
 from apprentice.rewards.discriminator import REWARD_FORMS, Discriminator, reward_from_logits
+from apprentice.rewards.features import LinearFeatureReward
+from apprentice.rewards.state import LinearReward, TableReward, load_state_reward
 from apprentice.saved import CONFIG_FILE, load_weights, read_model, write_model
 from apprentice.spaces import space_from_json, space_to_json
 
@@ -84,18 +86,12 @@ class LearnedReward:
         return write_model(Path(path), config, net.state_dict(), overwrite=overwrite, noun="reward")
 
 
-if TYPE_CHECKING:
-    from apprentice.rewards.features import LinearFeatureReward
-    from apprentice.rewards.state import LinearReward, TableReward
-
-    RewardModel = LearnedReward | TableReward | LinearReward | LinearFeatureReward
+RewardModel = LearnedReward | TableReward | LinearReward | LinearFeatureReward
+"""Any reward :func:`load_reward` returns."""
 
 
 def load_reward(path: str | os.PathLike[str]) -> RewardModel:
     """Load the reward/ folder of a gail, airl or IRL run (any reward model's ``save``)."""
-    from apprentice.rewards.features import LinearFeatureReward
-    from apprentice.rewards.state import LinearReward, TableReward, load_state_reward
-
     folder = Path(path)
     hint = "give the reward/ folder of a gail, airl or IRL run"
     config, tensors = read_model(folder, noun="reward", hint=hint)

@@ -429,5 +429,6 @@ class DQN(Learner):
 register(
     DQNConfig,
     make=DQN,
-    summary="DQN (Mnih et al. 2015): deep Q-learning with replay and a target network; Discrete actions.",
+    summary="DQN (Mnih et al. 2015): deep Q-learning with replay and a target network; Discrete "
+    "actions.",
 )

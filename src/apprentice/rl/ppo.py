@@ -148,6 +148,7 @@ class PPO(OnPolicyLearner):
 register(
     PPOConfig,
     make=PPO,
-    summary="PPO (Schulman et al. 2017): policy optimisation with the clipped surrogate objective; the default expert.",
+    summary="PPO (Schulman et al. 2017): policy optimisation with the clipped surrogate "
+    "objective; the default expert.",
     on_policy=True,
 )

@@ -277,6 +277,7 @@ class TRPO(OnPolicyLearner):
 register(
     TRPOConfig,
     make=TRPO,
-    summary="TRPO (Schulman et al. 2015): natural-gradient steps inside a KL trust region; the GAIL paper's generator.",
+    summary="TRPO (Schulman et al. 2015): natural-gradient steps inside a KL trust region; the "
+    "GAIL paper's generator.",
     on_policy=True,
 )
