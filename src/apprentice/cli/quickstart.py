@@ -7,6 +7,7 @@ from typing import Annotated
 
 import typer
 
+from apprentice import registry
 from apprentice.cli.common import JsonOut, Quiet, Seed, check_json, console, write_json
 from apprentice.errors import UserError
 
@@ -30,7 +31,11 @@ def quickstart(
     console.print(
         f"[bold]apprentice quickstart[/bold]: {config.n_demos} demonstrations of {config.expert} "
         f"on {config.env_id}"
-        + (f" (trained for {config.expert_steps} steps)" if config.expert == "ppo" else "")
+        + (
+            f" (trained for {config.expert_steps} steps)"
+            if config.expert in registry.names("learner")
+            else ""
+        )
         + f", each policy evaluated over {config.eval_episodes} episodes"
     )
     summary = run_quickstart(config, progress=not quiet)

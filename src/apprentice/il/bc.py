@@ -326,7 +326,7 @@ class BC:
         steps = 0
         stopped = False
         with (
-            Progress(cfg.epochs, "bc", unit="epochs", disable=not progress) as bar,
+            Progress(cfg.epochs, cfg.algo, unit="epochs", disable=not progress) as bar,
             _acting_mode_after(module),
         ):
             for epoch in range(cfg.epochs):
