@@ -30,6 +30,7 @@ _LOADERS: dict[str, Loader] = {}
 _PROVIDERS = {
     "torch": "apprentice.nn.torch_policy",
     "q": "apprentice.nn.q_policy",
+    "squashed": "apprentice.nn.squashed_policy",
     "mixture": "apprentice.nn.mixture",
     "scripted": "apprentice.experts.scripted",
     "tabular": "apprentice.rl.planning",

@@ -1,4 +1,4 @@
-"""RL learners: PPO, A2C, TRPO, ACKTR and DQN on Gymnasium vector envs.
+"""RL learners: PPO, A2C, TRPO, ACKTR, DQN, SAC and TD3 on Gymnasium vector envs.
 
 All follow :class:`~apprentice.rl.learner.Learner`: ``learn(env, total_steps, *, reward_fn=None,
 callback=None) -> Policy``, with ``setup``/``collect``/``update`` callable one by one, and
@@ -13,6 +13,8 @@ from apprentice.rl.dqn import DQN, DQNConfig
 from apprentice.rl.learner import Learner, load_learner
 from apprentice.rl.onpolicy import OnPolicyConfig
 from apprentice.rl.ppo import PPO, PPOConfig
+from apprentice.rl.sac import SAC, SACConfig
+from apprentice.rl.td3 import TD3, TD3Config
 from apprentice.rl.trpo import TRPO, TRPOConfig
 
 __all__ = [
@@ -20,6 +22,8 @@ __all__ = [
     "ACKTR",
     "DQN",
     "PPO",
+    "SAC",
+    "TD3",
     "TRPO",
     "A2CConfig",
     "ACKTRConfig",
@@ -28,6 +32,8 @@ __all__ = [
     "OnPolicyConfig",
     "PPOConfig",
     "RewardFn",
+    "SACConfig",
+    "TD3Config",
     "TRPOConfig",
     "load_learner",
 ]

@@ -56,6 +56,7 @@ from apprentice.rl.learner import (
     load_optimizer_tensors,
     optimizer_tensors,
 )
+from apprentice.rl.replay import ReplayBuffer, polyak
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -176,81 +177,12 @@ def td_loss(q_taken: torch.Tensor, targets: torch.Tensor, huber: bool) -> torch.
     return nn.functional.mse_loss(q_taken, targets)
 
 
-def polyak(target: nn.Module, online: nn.Module, tau: float) -> None:
-    """``theta' <- tau theta + (1 - tau) theta'`` over parameters and float buffers."""
-    with torch.no_grad():
-        for t, o in zip(target.state_dict().values(), online.state_dict().values(), strict=True):
-            if tau >= 1.0 or not t.is_floating_point():
-                t.copy_(o)
-            else:
-                t.lerp_(o, tau)
-
-
 def linear_epsilon(config: DQNConfig, progress: float) -> float:
     """Epsilon at ``progress`` (fraction of the learn call): a line, then flat at the final value."""
     frac = config.exploration_fraction
     done = 1.0 if frac == 0 else min(1.0, progress / frac)
     start, end = config.exploration_initial_eps, config.exploration_final_eps
     return end if done >= 1.0 else start + (end - start) * done
-
-
-# -- data ---------------------------------------------------------------------------------------
-class ReplayBuffer:
-    """A circular buffer of transitions in preallocated NumPy arrays."""
-
-    FIELDS = ("obs", "actions", "rewards", "next_obs", "terminated")
-
-    def __init__(self, capacity: int, observation_space: gym.Space[Any]) -> None:
-        shape = tuple(observation_space.shape or ())
-        dtype = observation_space.dtype or np.float32
-        self.capacity = capacity
-        self.obs = np.zeros((capacity, *shape), dtype=dtype)
-        self.next_obs = np.zeros((capacity, *shape), dtype=dtype)
-        self.actions = np.zeros(capacity, dtype=np.int64)
-        self.rewards = np.zeros(capacity, dtype=np.float32)
-        self.terminated = np.zeros(capacity, dtype=bool)
-        self.pos = 0
-        """Index the next transition is written to."""
-        self.size = 0
-        """Transitions held (at most ``capacity``)."""
-
-    def add(self, batch: Transitions) -> None:
-        """Append ``batch`` (which must carry rewards), overwriting the oldest rows once full."""
-        if batch.rewards is None:
-            raise ValueError("replay buffer: transitions without rewards")
-        n = len(batch)
-        if n == 0:
-            return
-        idx = (self.pos + np.arange(n)) % self.capacity
-        if n > self.capacity:  # only the newest ``capacity`` survive
-            idx, keep = idx[-self.capacity :], slice(n - self.capacity, n)
-        else:
-            keep = slice(0, n)
-        for name in self.FIELDS:
-            getattr(self, name)[idx] = getattr(batch, name)[keep]
-        self.pos = int((self.pos + n) % self.capacity)
-        self.size = min(self.capacity, self.size + n)
-
-    def sample(self, batch_size: int, generator: torch.Generator) -> dict[str, np.ndarray]:
-        """A uniform minibatch (with replacement) of the stored transitions."""
-        idx = torch.randint(self.size, (batch_size,), generator=generator).numpy()
-        return {name: getattr(self, name)[idx] for name in self.FIELDS}
-
-    def tensors(self, prefix: str) -> dict[str, torch.Tensor]:
-        """The stored rows of every field (row ``i`` is slot ``i``)."""
-        return {
-            f"{prefix}.{name}": torch.from_numpy(getattr(self, name)[: self.size].copy())
-            for name in self.FIELDS
-        }
-
-    def load(self, tensors: dict[str, torch.Tensor], prefix: str) -> None:
-        """Restore the rows of :meth:`tensors`; the write position follows them until set."""
-        sizes = {len(tensors[f"{prefix}.{name}"]) for name in self.FIELDS}
-        if len(sizes) != 1 or (size := sizes.pop()) > self.capacity:
-            raise ValueError(f"replay buffer rows {sizes} do not fit a buffer of {self.capacity}")
-        for name in self.FIELDS:
-            getattr(self, name)[:size] = tensors[f"{prefix}.{name}"].numpy()
-        self.size, self.pos = size, size % self.capacity
 
 
 # -- the learner --------------------------------------------------------------------------------

@@ -1,0 +1,110 @@
+"""What the off-policy learners (DQN, SAC, TD3) share: a replay buffer and Polyak averaging.
+
+The buffer keeps transitions ``(s, a, r, s', terminated)`` in preallocated NumPy arrays and draws
+uniform minibatches. Given a ``reward_fn`` when sampling, it relabels the minibatch with it: an
+adversarial or IRL reward changes while the buffer still holds transitions collected under its
+older versions, so the learner must see the current reward of every replayed transition, not
+the one stored when it was collected.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import torch
+from torch import nn
+
+from apprentice.data.types import Transitions
+from apprentice.rl.common import RewardFn, call_reward_fn
+
+
+def polyak(target: nn.Module, online: nn.Module, tau: float) -> None:
+    """``theta' <- tau theta + (1 - tau) theta'`` over parameters and float buffers."""
+    with torch.no_grad():
+        for t, o in zip(target.state_dict().values(), online.state_dict().values(), strict=True):
+            if tau >= 1.0 or not t.is_floating_point():
+                t.copy_(o)
+            else:
+                t.lerp_(o, tau)
+
+
+class ReplayBuffer:
+    """A circular buffer of transitions in preallocated NumPy arrays.
+
+    Args:
+        capacity: transitions held; the oldest are overwritten first.
+        observation_space: the env's single observation space.
+        action_space: the env's single action space (default: scalar integer actions, DQN's).
+    """
+
+    FIELDS = ("obs", "actions", "rewards", "next_obs", "terminated")
+
+    def __init__(
+        self,
+        capacity: int,
+        observation_space: gym.Space[Any],
+        action_space: gym.Space[Any] | None = None,
+    ) -> None:
+        shape = tuple(observation_space.shape or ())
+        dtype = observation_space.dtype or np.float32
+        self.capacity = capacity
+        self.obs = np.zeros((capacity, *shape), dtype=dtype)
+        self.next_obs = np.zeros((capacity, *shape), dtype=dtype)
+        if action_space is None:
+            self.actions = np.zeros(capacity, dtype=np.int64)
+        else:
+            act_shape = tuple(action_space.shape or ())
+            self.actions = np.zeros((capacity, *act_shape), dtype=action_space.dtype or np.int64)
+        self.rewards = np.zeros(capacity, dtype=np.float32)
+        self.terminated = np.zeros(capacity, dtype=bool)
+        self.pos = 0
+        """Index the next transition is written to."""
+        self.size = 0
+        """Transitions held (at most ``capacity``)."""
+
+    def add(self, batch: Transitions) -> None:
+        """Append ``batch`` (which must carry rewards), overwriting the oldest rows once full."""
+        if batch.rewards is None:
+            raise ValueError("replay buffer: transitions without rewards")
+        n = len(batch)
+        if n == 0:
+            return
+        idx = (self.pos + np.arange(n)) % self.capacity
+        if n > self.capacity:  # only the newest ``capacity`` survive
+            idx, keep = idx[-self.capacity :], slice(n - self.capacity, n)
+        else:
+            keep = slice(0, n)
+        for name in self.FIELDS:
+            getattr(self, name)[idx] = getattr(batch, name)[keep]
+        self.pos = int((self.pos + n) % self.capacity)
+        self.size = min(self.capacity, self.size + n)
+
+    def sample(
+        self, batch_size: int, generator: torch.Generator, reward_fn: RewardFn | None = None
+    ) -> dict[str, np.ndarray]:
+        """A uniform minibatch (with replacement); ``reward_fn`` relabels its rewards."""
+        idx = torch.randint(self.size, (batch_size,), generator=generator).numpy()
+        out = {name: getattr(self, name)[idx] for name in self.FIELDS}
+        if reward_fn is not None:
+            out["rewards"] = call_reward_fn(
+                reward_fn, out["obs"], out["actions"], out["next_obs"], out["terminated"]
+            )
+        return out
+
+    def tensors(self, prefix: str) -> dict[str, torch.Tensor]:
+        """The stored rows of every field (row ``i`` is slot ``i``)."""
+        return {
+            f"{prefix}.{name}": torch.from_numpy(getattr(self, name)[: self.size].copy())
+            for name in self.FIELDS
+        }
+
+    def load(self, tensors: dict[str, torch.Tensor], prefix: str) -> None:
+        """Restore the rows of :meth:`tensors`; the write position follows them until set."""
+        sizes = {len(tensors[f"{prefix}.{name}"]) for name in self.FIELDS}
+        if len(sizes) != 1 or (size := sizes.pop()) > self.capacity:
+            raise ValueError(f"replay buffer rows {sizes} do not fit a buffer of {self.capacity}")
+        for name in self.FIELDS:
+            getattr(self, name)[:size] = tensors[f"{prefix}.{name}"].numpy()
+        self.size, self.pos = size, size % self.capacity

@@ -1,0 +1,152 @@
+"""Soft Actor-Critic (Haarnoja et al. 2018, with the automatic temperature of Haarnoja et al. 2019).
+
+The actor is a tanh-squashed Gaussian; two critics and their Polyak-averaged targets give the
+soft, clipped double-Q target
+
+``y = r + gamma (1 - terminated) (min_i Q'_i(s', a') - alpha log pi(a' | s'))``, ``a' ~ pi(. | s')``.
+
+Each gradient step, in this order (as the authors' code and stable-baselines3 do):
+
+1. temperature: ``L(alpha) = -mean(log_alpha (log pi(a | s) + H_target))`` with ``a ~ pi(. | s)``
+   (held fixed), which raises ``alpha`` while the policy's entropy is below ``H_target``
+   (default ``-dim(A)``);
+2. critics: ``sum_i mean (Q_i(s, a) - y)^2``;
+3. actor: ``mean(alpha log pi(a | s) - min_i Q_i(s, a))``, reparameterised;
+4. targets: ``theta' <- tau theta + (1 - tau) theta'`` every ``target_update_interval`` steps.
+
+See :mod:`apprentice.rl.offpolicy` for collection, replay and the update-to-data ratio.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import ClassVar
+
+import torch
+from torch import nn
+
+from apprentice.config import check_fields
+from apprentice.registry import register
+from apprentice.rl.offpolicy import OffPolicyActorCritic, OffPolicyConfig, clipped_double_q_target
+from apprentice.rl.replay import polyak
+
+
+@dataclass(frozen=True, kw_only=True)
+class SACConfig(OffPolicyConfig):
+    """SAC settings; the defaults are the SAC paper's (and rl-zoo's MuJoCo ones)."""
+
+    algo: ClassVar[str] = "sac"
+
+    ent_coef: float = 0.0
+    """A fixed entropy temperature alpha; 0 (the default) learns it (see ``target_entropy``)."""
+    ent_coef_init: float = 1.0
+    """Initial alpha when it is learned."""
+    target_entropy: float | None = None
+    """Entropy the learned temperature steers the policy to; None: ``-dim(A)``."""
+    target_update_interval: int = 1
+    """Gradient steps between target-network updates."""
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        check_fields(
+            self, positive=("ent_coef_init", "target_update_interval"), nonnegative=("ent_coef",)
+        )
+
+
+def temperature_loss(
+    log_alpha: torch.Tensor, log_prob: torch.Tensor, target_entropy: float
+) -> torch.Tensor:
+    """``-mean(log_alpha (log pi(a | s) + H_target))``, the policy's log-densities held fixed."""
+    return -(log_alpha * (log_prob.detach() + target_entropy)).mean()
+
+
+class SAC(OffPolicyActorCritic):
+    """Soft Actor-Critic for bounded ``Box`` actions."""
+
+    config_class = SACConfig
+    config: SACConfig
+
+    def _build_extra(self) -> None:
+        cfg = self.config
+        self.learn_alpha = cfg.ent_coef == 0.0
+        self.target_entropy = (
+            -float(self.actor.dim) if cfg.target_entropy is None else float(cfg.target_entropy)
+        )
+        init = cfg.ent_coef_init if self.learn_alpha else cfg.ent_coef
+        self.log_alpha = nn.Parameter(torch.tensor(math.log(init)))
+        self.alpha_optimizer = torch.optim.Adam([self.log_alpha], lr=cfg.learning_rate)
+
+    @property
+    def alpha(self) -> float:
+        """The entropy temperature now."""
+        return float(self.log_alpha.detach().exp())
+
+    def explore(self, x: torch.Tensor) -> torch.Tensor:
+        """A sample of the squashed Gaussian."""
+        return self.actor.sample(x, self.actor.generator)[0]
+
+    def _gradient_step(
+        self,
+        x: torch.Tensor,
+        actions: torch.Tensor,
+        rewards: torch.Tensor,
+        terminated: torch.Tensor,
+        next_x: torch.Tensor,
+    ) -> dict[str, float]:
+        cfg, actor = self.config, self.actor
+        pi, log_prob = actor.sample(x, self.generator)
+        out: dict[str, float] = {}
+        if self.learn_alpha:
+            loss_alpha = temperature_loss(self.log_alpha, log_prob, self.target_entropy)
+            self.alpha_optimizer.zero_grad(set_to_none=True)
+            loss_alpha.backward()  # type: ignore[no-untyped-call]
+            self.alpha_optimizer.step()
+            out["alpha_loss"] = float(loss_alpha.detach())
+        alpha = self.log_alpha.detach().exp()
+        with torch.no_grad():
+            next_a, next_log_prob = actor.sample(next_x, self.generator)
+            targets = clipped_double_q_target(
+                rewards,
+                terminated,
+                self.q_values(next_x, next_a, target=True),
+                cfg.gamma,
+                next_log_prob,
+                alpha,
+            )
+        q = self.q_values(x, actions)
+        out["critic_loss"] = self.step_critic(q, targets)
+        q_pi = self.q_values(x, pi).min(0).values
+        actor_loss = (alpha * log_prob - q_pi).mean()
+        self.step_actor(actor_loss)
+        if (self.gradient_steps + 1) % cfg.target_update_interval == 0:
+            polyak(self.critic_target, self.critic, cfg.tau)
+        out.update(
+            actor_loss=float(actor_loss.detach()),
+            alpha=float(alpha),
+            entropy=-float(log_prob.detach().mean()),
+            q_mean=float(q.detach().mean()),
+        )
+        return out
+
+    def extra_optimizers(self) -> dict[str, torch.optim.Optimizer]:
+        """The temperature's optimizer."""
+        return {"alpha_optimizer": self.alpha_optimizer}
+
+    def state_tensors(self) -> dict[str, torch.Tensor]:
+        """The shared state and ``log_alpha``."""
+        return {**super().state_tensors(), "log_alpha": self.log_alpha.detach().clone()}
+
+    def load_state_tensors(self, tensors: dict[str, torch.Tensor]) -> None:
+        """Restore :meth:`state_tensors`."""
+        super().load_state_tensors(tensors)
+        with torch.no_grad():
+            self.log_alpha.copy_(tensors["log_alpha"])
+
+
+register(
+    SACConfig,
+    make=SAC,
+    summary="SAC (Haarnoja et al. 2018): soft actor-critic with an automatic entropy "
+    "temperature; Box actions.",
+)
