@@ -487,8 +487,20 @@ USER_ERRORS = {
         ["nomodule:Bar-v0", "install"],
     ),
     "expert train with an unknown algorithm": (
+        ["expert", "train", "CartPole-v1", "--algo", "sax", "--out", "x"],
+        ["sax", "ppo"],
+    ),
+    "expert train of a continuous-action learner on discrete actions": (
         ["expert", "train", "CartPole-v1", "--algo", "sac", "--out", "x"],
-        ["sac", "ppo"],
+        ["SAC", "Box", "PPO or DQN"],
+    ),
+    "expert train with an unknown preset mode": (
+        ["expert", "train", "CartPole-v1", "--preset", "fast", "--out", "x"],
+        ["--preset 'fast'", "auto", "none"],
+    ),
+    "expert train with an unknown vectorization": (
+        ["expert", "train", "Pendulum-v1", "--vectorize", "threads", "--out", "x"],
+        ["--vectorize 'threads'"],
     ),
     "expert train --set of an unknown field": (
         ["expert", "train", "CartPole-v1", "--set", "lr=1", "--out", "x"],
@@ -510,7 +522,7 @@ USER_ERRORS = {
         ["expert", "train", "CartPole-v1", "--resume", "--out", "x"],
         ["x", "checkpoint"],
     ),
-    "expert config of an unknown algorithm": (["expert", "config", "sac"], ["sac"]),
+    "expert config of an unknown algorithm": (["expert", "config", "sax"], ["sax"]),
     "--json into a folder": (
         ["eval", "random", "CartPole-v1", "--episodes", "2", "--json", "notpolicy"],
         ["notpolicy"],
@@ -799,6 +811,53 @@ def test_expert_train_over_a_run_interrupted_before_its_first_checkpoint(tmp_pat
     assert "--overwrite" in assert_user_error(run_cli(*args, cwd=tmp_path))
     ok(run_cli(*args, "--overwrite", "--eval-episodes", "2", cwd=tmp_path))
     assert read_json(run / "train.json")["algo"] == "ppo"
+
+
+def test_expert_train_uses_the_task_preset_and_says_so(tmp_path: Path) -> None:
+    run = tmp_path / "pendulum"
+    args = [
+        "expert",
+        "train",
+        "Pendulum-v1",
+        "--steps",
+        "300",
+        "--out",
+        run,
+        "--eval-episodes",
+        "1",
+    ]
+    proc = ok(
+        run_cli(*args, "--set", "learning_starts=200", "--set", "hidden_sizes=16", cwd=tmp_path)
+    )
+    assert "preset: Pendulum-v1/sac (300 steps) from rl-zoo hyperparams/sac.yml" in proc.stderr
+    summary = read_json(run / "train.json")
+    assert summary["algo"] == "sac" and summary["figures"]["preset"] == "Pendulum-v1/sac"
+    # the preset's learning rate, then --set over the preset's learning_starts
+    assert (
+        summary["config"]["learning_rate"] == 1e-3 and summary["config"]["learning_starts"] == 200
+    )
+    assert read_json(run / "args.json")["preset"] == "Pendulum-v1/sac"
+    none = tmp_path / "none"
+    args = [
+        "expert",
+        "train",
+        "Pendulum-v1",
+        "--steps",
+        "300",
+        "--out",
+        none,
+        "--eval-episodes",
+        "1",
+    ]
+    proc = ok(run_cli(*args, "--preset", "none", "--set", "hidden_sizes=16", cwd=tmp_path))
+    assert "preset: none (sac's own defaults, 300 steps)" in proc.stderr
+    assert read_json(none / "train.json")["config"]["learning_rate"] == 3e-4
+
+
+def test_expert_presets_lists_the_tasks(tmp_path: Path) -> None:
+    proc = ok(run_cli("expert", "presets", cwd=tmp_path))
+    for text in ("LunarLander-v3", "Hopper-v5", "td3", "rl-zoo"):
+        assert text in proc.stdout
 
 
 def test_expert_config_lists_fields(tmp_path: Path) -> None:

@@ -24,7 +24,7 @@ from apprentice.cli.common import (
     write_json,
 )
 from apprentice.config import describe_fields
-from apprentice.runs.expert import DEFAULT_STEPS, ExpertArgs, train_expert
+from apprentice.runs.expert import ExpertArgs, train_expert
 
 
 def build() -> typer.Typer:
@@ -39,14 +39,36 @@ def build() -> typer.Typer:
             Path, typer.Option(help="Run folder: policy/, checkpoint/, runs/, train.json.")
         ],
         algo: Annotated[
-            str | None, typer.Option(help=f"The RL learner: {learners} \\[default: ppo].")
+            str | None,
+            typer.Option(
+                help=f"The RL learner: {learners} \\[default: the best one with a preset for "
+                "ENV (`apprentice expert presets`), else SAC for bounded continuous actions and "
+                "PPO for the others]."
+            ),
         ] = None,
         steps: Annotated[
             int | None,
             typer.Option(
-                min=1, help=f"Environment steps to train for \\[default: {DEFAULT_STEPS}]."
+                min=1,
+                help="Environment steps to train for \\[default: the preset's budget; without "
+                "one, a multiple of the task's episode length].",
             ),
         ] = None,
+        preset: Annotated[
+            str,
+            typer.Option(
+                help="auto: the task's tuned settings where apprentice has them, safe defaults "
+                "elsewhere; none: the learner's own defaults. --set overrides either."
+            ),
+        ] = "auto",
+        vectorize: Annotated[
+            str,
+            typer.Option(
+                help="auto: step the env copies in worker processes where that measures faster "
+                "(simulator-bound tasks on several cores); sync: one process; async: one "
+                "process per copy."
+            ),
+        ] = "auto",
         set_: Overrides = None,
         seed: RunSeed = None,
         resume: Annotated[
@@ -75,6 +97,8 @@ def build() -> typer.Typer:
             env=env,
             algo=algo,
             steps=steps,
+            preset=preset,
+            vectorize=vectorize,
             seed=seed,
             overrides=tuple(set_ or ()),
             reward=None if reward is None else str(reward),
@@ -92,6 +116,35 @@ def build() -> typer.Typer:
             raise
         console.print(result.summary())
         write_json(result.to_dict(), json_out)
+
+    @app.command("presets")
+    def presets() -> None:
+        """List the tasks with tuned settings: learner, budget, source, score measured here."""
+        from rich.table import Table
+
+        from apprentice.rl.presets import presets_for, tasks
+
+        table = Table(title="expert presets (the first learner of a task is its default)")
+        table.add_column("env", no_wrap=True)
+        table.add_column("learner", no_wrap=True)
+        table.add_column("steps", no_wrap=True, justify="right")
+        table.add_column("source", ratio=1)
+        table.add_column("reference", justify="right")
+        table.add_column("measured here", justify="right")
+        for env_id in tasks():
+            for p in presets_for(env_id).values():
+                measured = p.measured.get("score")
+                table.add_row(
+                    env_id,
+                    p.algo,
+                    f"{p.steps:,}",
+                    p.source,
+                    "-" if p.reference is None else f"{p.reference:g}",
+                    "-"
+                    if measured is None
+                    else f"{measured:g} ({p.measured.get('seeds', 1)} seeds)",
+                )
+        console.print(table)
 
     @app.command("config")
     def config(algo: Annotated[str, typer.Argument(help=f"An RL learner: {learners}.")]) -> None:

@@ -37,6 +37,7 @@ from apprentice.registry import Kind
 from apprentice.rl.common import RewardFn, RolloutCollector, RunningMeanStd, call_reward_fn
 from apprentice.rl.learner import (
     Learner,
+    auto_threads,
     generator_tensor,
     load_optimizer_tensors,
     optimizer_tensors,
@@ -75,7 +76,7 @@ class OffPolicyConfig:
     normalize_obs: bool = False
     """Standardise observations by running statistics (saved with the policy)."""
     threads: int = 0
-    """Torch threads while training; 0: one (fastest for these MLPs)."""
+    """Torch threads while training; 0: every core for layers 128 wide or more, else one."""
 
     def __post_init__(self) -> None:
         check_fields(
@@ -221,6 +222,16 @@ class OffPolicyActorCritic(Learner):
                 f"{self.algo.upper()} has no policy yet; call learn() or setup(env) first"
             )
         return self._policy
+
+    def threads(self) -> int:
+        """Torch threads: ``config.threads``, or (when 0) every core for layers 128 wide or more.
+
+        A SAC gradient step with (256, 256) networks and 256-row minibatches took 9.1 ms on one
+        thread and 6.1 ms on two (this project's 2-core machine); narrower networks stay on one.
+        """
+        if self.config.threads > 0:
+            return self.config.threads
+        return auto_threads("cnn" if max(self.config.hidden_sizes) >= 128 else "mlp")
 
     def _start(self, env: VectorEnv) -> None:
         self.collector = RolloutCollector(env, seed=int(self.rng.integers(2**31)))

@@ -9,23 +9,26 @@ from __future__ import annotations
 
 import dataclasses
 import time
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from gymnasium import spaces
+
 from apprentice import registry
 from apprentice.config import build_config
 from apprentice.envs import make_vec
-from apprentice.errors import UserError
+from apprentice.envs.vector import fastest_vectorization, limit_fraction
+from apprentice.errors import Note, UserError
+from apprentice.nn.networks import image_layout
 from apprentice.rewards import load_reward
 from apprentice.rewards.features import LinearFeatureReward
 from apprentice.rl.common import check_env_id
 from apprentice.rl.learner import Learner, load_learner
+from apprentice.rl.presets import Preset, resolve
 from apprentice.runs.folder import RunFolder
 from apprentice.runs.result import RunResult, final_evaluation
-
-DEFAULT_STEPS = 100_000
-"""Env steps of a run when none are given."""
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -35,19 +38,60 @@ class ExpertArgs:
     env: str
     """Gymnasium environment id."""
     algo: str | None = None
-    """The RL learner (default ``ppo``)."""
+    """The RL learner (default: the best one with a preset for ``env``, else the safe default)."""
     steps: int | None = None
-    """Env steps to train for (default :data:`DEFAULT_STEPS`)."""
+    """Env steps to train for (default: the preset's budget)."""
+    preset: str = "auto"
+    """``auto``: the task's tuned settings (:mod:`apprentice.rl.presets`), else safe defaults;
+    ``none``: the learner's own defaults."""
     seed: int | None = None
     """Seed of everything random (default 0)."""
     overrides: tuple[str, ...] = ()
     """``FIELD=VALUE`` settings of the learner's config."""
     reward: str | None = None
     """A learned reward folder to train on instead of the env's reward."""
+    vectorize: str = "auto"
+    """Env copies in one process (``sync``), one process each (``async``), or the faster of the
+    two for this task (``auto``; see :func:`~apprentice.envs.vector.fastest_vectorization`)."""
     checkpoint_every: int = 50_000
     """Save a resumable checkpoint every this many env steps."""
     eval_episodes: int = 20
     """Episodes of the final evaluation."""
+
+
+def choose_preset(env_id: str, algo: str | None, preset: str) -> Preset:
+    """The settings a run of ``algo`` (None: the best known) on ``env_id`` starts from.
+
+    Looks at one copy of the env for its action space (the safe default's learner) and its
+    ``max_episode_steps`` (the safe default's budget); observation standardisation, part of
+    the safe defaults, is dropped for observations that are not vectors.
+    """
+    if algo is not None:
+        registry.learner(algo)  # an unknown name is an error before any env is made
+    env = make_vec(env_id, 1)
+    try:
+        horizon = env.spec.max_episode_steps if env.spec is not None else None
+        chosen = resolve(
+            env_id, algo, preset, action_space=env.single_action_space, horizon=horizon
+        )
+        obs = env.single_observation_space
+    finally:
+        env.close()
+    vector = isinstance(obs, spaces.Box) and image_layout(obs) is None
+    if not vector and chosen.settings.get("normalize_obs"):
+        settings = {k: v for k, v in chosen.settings.items() if k != "normalize_obs"}
+        chosen = dataclasses.replace(chosen, settings=settings)
+    return chosen
+
+
+def _simulator_figures(raw: float | None, speed: float) -> dict[str, float]:
+    """One env's raw steps/s and the run's share of the machine's limit, when measured."""
+    if raw is None:
+        return {}
+    return {
+        "simulator_steps_per_second": raw,
+        "simulator_limit_fraction": limit_fraction(speed, raw),
+    }
 
 
 def train_expert(
@@ -77,6 +121,7 @@ def train_expert(
     if resume and overwrite:
         raise UserError("give --resume (finish the run in --out) or --overwrite (replace it)")
     reward = None if args.reward is None else str(Path(args.reward).resolve())
+    chosen: Preset | None = None
     if resume:
         folder.check_resumable("checkpoint")
         saved = (folder.saved_args() or {}).get("reward")
@@ -86,6 +131,8 @@ def train_expert(
             raise UserError("--resume continues a run with its saved config; drop --set")
         if args.steps is not None:
             raise UserError("--resume finishes the saved run's own --steps; drop --steps")
+        if args.preset != "auto":
+            raise UserError("--resume continues a run with its saved config; drop --preset")
         learner = load_learner(ckpt)
         given = (("--algo", args.algo, learner.algo), ("--seed", args.seed, learner.seed))
         for name, value, kept in given:
@@ -99,10 +146,12 @@ def train_expert(
         reward, total = saved, learner.span[1]
     else:
         folder.check_new(overwrite=overwrite)
-        cls = registry.learner(args.algo or "ppo")
-        config = build_config(cls.config_class, args.overrides)
+        chosen = choose_preset(args.env, args.algo, args.preset)
+        cls = registry.learner(chosen.algo)
+        config = build_config(cls.config_class, (*chosen.overrides(), *args.overrides))
         learner = cls(config, seed=0 if args.seed is None else args.seed)
-        total = DEFAULT_STEPS if args.steps is None else args.steps
+        total = chosen.steps if args.steps is None else args.steps
+        chosen = dataclasses.replace(chosen, steps=total)
     reward_fn: Any = None
     wrappers: dict[str, Any] = {}
     if reward is not None:
@@ -119,8 +168,14 @@ def train_expert(
         seed=learner.seed,
         reward=reward,
         overrides=tuple(args.overrides) or (folder.saved_args() or {}).get("overrides", ()),
+        preset=chosen.name
+        if chosen is not None
+        else (folder.saved_args() or {}).get("preset", "auto"),
     )
     n_envs = int(getattr(learner.config, "n_envs", 1))
+    vector = fastest_vectorization(args.env, n_envs, "sync" if wrappers else args.vectorize)
+    if vector.mode in ("sync", "async"):
+        wrappers = {**wrappers, "vectorization_mode": vector.mode}
     env = make_vec(args.env, n_envs, **wrappers)
     eval_env = make_vec(args.env, min(n_envs, args.eval_episodes))
     next_save = [learner.env_steps + args.checkpoint_every]
@@ -133,6 +188,9 @@ def train_expert(
     log_dir = folder.log_dir(learner.algo)
     steps0, start = learner.env_steps, time.perf_counter()
     try:
+        learner.setup(env)  # the learner fits the env's spaces: checked before --out is touched
+        if chosen is not None:
+            warnings.warn(Note(chosen.line()), stacklevel=2)
         folder.start(dataclasses.asdict(run_args), resume=resume)  # every check is behind us
         common: dict[str, Any] = {
             "reward_fn": reward_fn,
@@ -166,7 +224,18 @@ def train_expert(
         headline=f"{learner.env_steps} steps ({speed:.0f} steps/s)",
         policy=str(folder.path / "policy"),
         reward=reward,
-        figures={"steps_per_second": speed, "checkpoint": str(ckpt)},
+        figures={
+            "steps_per_second": speed,
+            "checkpoint": str(ckpt),
+            "preset": run_args.preset,
+            "vectorization": vector.mode,
+            **_simulator_figures(vector.raw_steps_per_second, speed),
+            **(
+                {}
+                if chosen is None or chosen.reference is None
+                else {"reference": chosen.reference}
+            ),
+        },
         log_dir=str(log_dir),
     )
     folder.write_json("train.json", result.to_dict())
