@@ -213,9 +213,11 @@ def test_reward_fn_replaces_env_reward():
     np.testing.assert_array_equal(learner.policy.act(states, deterministic=True), 0)
     buf = learner.buffer
     np.testing.assert_array_equal(buf.rewards[: buf.size], buf.actions[: buf.size] == 0)
-    assert len(calls) == learner.n_updates  # one batched call per collect
+    # one batched call per collect, then one per minibatch drawn (relabelling replayed rewards)
+    assert len(calls) == learner.n_updates + learner.gradient_steps
     n = calls[0][1][0]
     assert 0 < n <= 16 and calls[0] == ((n, 1), (n,), (n, 1), np.dtype(bool))
+    assert ((cfg.batch_size, 1), (cfg.batch_size,)) in [c[:2] for c in calls]
     # episode statistics stay the env's: a near-greedy policy for action 0 earns little of it
     assert learner.episode_stats["episode_return"] < 1.0
 

@@ -107,6 +107,10 @@ def test_twin_critic_members_are_independent_mlps():
                 layer.bias.copy_(b[i, 0])
         torch.testing.assert_close(out[i], net(x)[:, 0])
     assert not torch.equal(critic.weights[0][0], critic.weights[0][1])
+    # frozen: the value's gradient reaches the input (the actor's actions), not the critics
+    x = torch.randn(4, 5, requires_grad=True)
+    critic(x, frozen=True).sum().backward()
+    assert x.grad is not None and all(w.grad is None for w in critic.weights)
 
 
 # -- the learner contract ------------------------------------------------------------------------
@@ -132,7 +136,7 @@ def test_resume_continues_exactly(name, tmp_path):
     loaded = load_learner(tmp_path / "ckpt")
     assert isinstance(loaded, cls)
     loaded.learn("Pendulum-v1", 96, progress=False)
-    assert_same_state(learner, loaded, optimizer_key="critic_optimizer")
+    assert_same_state(learner, loaded, optimizer_key="optimizer")
     assert learner.buffer.pos == loaded.buffer.pos
     assert learner.gradient_steps == loaded.gradient_steps
 

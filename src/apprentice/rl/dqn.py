@@ -17,8 +17,9 @@ bootstrap. The target net follows the online net by Polyak averaging,
 Each ``collect`` takes ``train_freq`` vector steps with epsilon-greedy actions (uniformly random
 ones before ``learning_starts``; then epsilon decays linearly from ``exploration_initial_eps`` to
 ``exploration_final_eps`` over the first ``exploration_fraction`` of the ``learn`` call) and adds
-the transitions to the buffer, with the rewards of ``reward_fn`` when one is given (computed
-once, at collection: a changing reward, as in AIRL, reaches only newer transitions). Each
+the transitions to the buffer, with the rewards of ``reward_fn`` when one is given; every
+minibatch is relabelled by that ``reward_fn`` when drawn (see :mod:`apprentice.rl.replay`), so
+a reward that changes, as a learned one does, reaches the older transitions too. Each
 ``update`` first applies the target updates due for the env steps just collected, then takes
 ``gradient_steps`` minibatch steps, as Stable-Baselines3 does (its target updates run during
 collection, when the online net does not move).
@@ -220,6 +221,8 @@ class DQN(Learner):
         """``env_steps`` up to which target updates have been applied."""
         self.gradient_steps = 0
         """Gradient steps taken so far."""
+        self.reward_fn: RewardFn | None = None
+        """The ``reward_fn`` of the last ``collect``; relabels every replayed minibatch."""
 
     @property
     def q_policy(self) -> QPolicy:
@@ -243,6 +246,7 @@ class DQN(Learner):
         if self.env is None:
             raise UserError("DQN.collect: call setup(env) first")
         policy, n = self.q_policy, self.collector.n_envs
+        self.reward_fn = reward_fn
 
         def act(obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
             a = policy.epsilon_greedy(obs, self.epsilon)  # the schedule moves step by step
@@ -289,7 +293,7 @@ class DQN(Learner):
         params = list(policy.module.parameters())
         losses, qs = [], []
         for _ in range(cfg.gradient_steps):
-            mb = self.buffer.sample(cfg.batch_size, self.generator)
+            mb = self.buffer.sample(cfg.batch_size, self.generator, self.reward_fn)
             with torch.no_grad():
                 next_q_target = self.target_net(policy.encode(mb["next_obs"]))
                 next_q_online = policy.q_values(mb["next_obs"]) if cfg.double_dqn else None

@@ -124,11 +124,16 @@ class TwinCritic(nn.Module):
             self.biases.append(nn.Parameter(torch.empty(n, 1, fan_out).uniform_(-bound, bound)))
         self.act = ACTIVATIONS[activation]()
 
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
-        """``Q_i`` of input rows ``x`` (``(batch, in_dim)``), shape ``(n, batch)``."""
+    def forward(self, x: torch.Tensor, frozen: bool = False) -> torch.Tensor:
+        """``Q_i`` of input rows ``x`` (``(batch, in_dim)``), shape ``(n, batch)``.
+
+        ``frozen``: with the weights detached (gradients reach ``x`` only).
+        """
         h = x.unsqueeze(0).expand(self.n, *x.shape)
         last = len(self.weights) - 1
         for i, (w, b) in enumerate(zip(self.weights, self.biases, strict=True)):
+            if frozen:
+                w, b = w.detach(), b.detach()
             h = torch.baddbmm(b, h, w)
             if i < last:
                 h = self.act(h)
@@ -196,11 +201,6 @@ class OffPolicyActorCritic(Learner):
             input_dim(observation_space) + policy.dim, cfg.hidden_sizes, cfg.activation
         ).requires_grad_(False)
         self.critic_target.load_state_dict(self.critic.state_dict())
-        self.actor_params = list(policy.module.parameters())
-        self.actor_optimizer = torch.optim.Adam(self.actor_params, lr=cfg.learning_rate, fused=True)
-        self.critic_optimizer = torch.optim.Adam(
-            self.critic.parameters(), lr=cfg.learning_rate, fused=True
-        )
         self.generator = torch.Generator().manual_seed(self.seed + 2)
         """Draws replay minibatches and the noise of the update."""
         self.buffer = ReplayBuffer(cfg.buffer_size, observation_space, box)
@@ -210,9 +210,20 @@ class OffPolicyActorCritic(Learner):
         self.reward_fn: RewardFn | None = None
         """The ``reward_fn`` of the last ``collect``; relabels every replayed minibatch."""
         self._build_extra()
+        self.optimizer = torch.optim.Adam(
+            [*policy.module.parameters(), *self.critic.parameters(), *self.extra_parameters()],
+            lr=cfg.learning_rate,
+            fused=True,
+        )
+        """One Adam over every trained parameter: each gradient step is one backward pass of the
+        summed losses and one optimizer step (see :meth:`step`)."""
 
     def _build_extra(self) -> None:
-        """Create the algorithm's own networks and optimizers (after the shared ones)."""
+        """Create the algorithm's own networks (after the shared ones, before the optimizer)."""
+
+    def extra_parameters(self) -> list[nn.Parameter]:
+        """The algorithm's own trained parameters besides the actor's and the critics'."""
+        return []
 
     @property
     def actor(self) -> SquashedPolicy:
@@ -327,46 +338,39 @@ class OffPolicyActorCritic(Learner):
         raise NotImplementedError
 
     def q_values(
-        self, x: torch.Tensor, actions: torch.Tensor, target: bool = False
+        self, x: torch.Tensor, actions: torch.Tensor, *, target: bool = False, frozen: bool = False
     ) -> torch.Tensor:
-        """``Q_i(s, a)`` for encoded ``x`` and unit actions, shape ``(2, batch)``."""
+        """``Q_i(s, a)`` for encoded ``x`` and unit actions, shape ``(2, batch)``.
+
+        ``frozen``: the critics' weights are held fixed, so the value's gradient reaches the
+        actions (the actor's loss) and not the critics.
+        """
         critic = self.critic_target if target else self.critic
-        out: torch.Tensor = critic(torch.cat([x, actions], -1))
+        out: torch.Tensor = critic(torch.cat([x, actions], -1), frozen=frozen)
         return out
 
-    def step_critic(self, q: torch.Tensor, targets: torch.Tensor) -> float:
-        """One Adam step of the critics on :func:`critic_loss`; the loss."""
-        loss = critic_loss(q, targets)
-        self.critic_optimizer.zero_grad(set_to_none=True)
-        loss.backward()  # type: ignore[no-untyped-call]
-        self.critic_optimizer.step()
-        return float(loss.detach())
+    def step(self, loss: torch.Tensor) -> None:
+        """One backward pass of ``loss`` (the step's summed losses) and one Adam step.
 
-    def step_actor(self, loss: torch.Tensor) -> None:
-        """One Adam step of the actor on ``loss`` (the critics' parameters get no gradient)."""
-        grads = torch.autograd.grad(loss, self.actor_params)
-        for p, g in zip(self.actor_params, grads, strict=True):
-            p.grad = g
-        self.actor_optimizer.step()
+        The actor's, the critics' and (SAC) the temperature's losses of a gradient step are
+        computed from the same parameters and applied together, as in the SAC authors' code;
+        the actor's loss reads the critics through :meth:`q_values` with ``frozen``, so each
+        loss moves only its own parameters.
+        """
+        self.optimizer.zero_grad(set_to_none=True)
+        loss.backward()  # type: ignore[no-untyped-call]
+        self.optimizer.step()
 
     # -- checkpoint state ----------------------------------------------------------------------
     def extra_modules(self) -> dict[str, nn.Module]:
         """The algorithm's own networks to checkpoint (name -> module)."""
         return {}
 
-    def extra_optimizers(self) -> dict[str, torch.optim.Optimizer]:
-        """The algorithm's own optimizers to checkpoint (name -> optimizer)."""
-        return {}
-
     def _modules(self) -> dict[str, nn.Module]:
         return {"critic": self.critic, "critic_target": self.critic_target, **self.extra_modules()}
 
     def _optimizers(self) -> dict[str, torch.optim.Optimizer]:
-        return {
-            "actor_optimizer": self.actor_optimizer,
-            "critic_optimizer": self.critic_optimizer,
-            **self.extra_optimizers(),
-        }
+        return {"optimizer": self.optimizer}
 
     def state_tensors(self) -> dict[str, torch.Tensor]:
         """Critics, targets, optimizers, generators and the replay buffer's stored rows."""

@@ -133,9 +133,9 @@ def safe_algo(action_space: Any) -> str:
     import numpy as np
     from gymnasium import spaces
 
-    if isinstance(action_space, spaces.Box) and np.all(np.isfinite(action_space.low)):
-        if np.all(np.isfinite(action_space.high)):
-            return "sac"
+    box = isinstance(action_space, spaces.Box)
+    if box and np.all(np.isfinite(action_space.low)) and np.all(np.isfinite(action_space.high)):
+        return "sac"
     return "ppo"
 
 
@@ -153,7 +153,7 @@ def resolve(
         env_id: the task.
         algo: the learner asked for, or None.
         preset: ``auto`` (the task's preset, else the safe default) or ``none`` (the learner's
-            own defaults and :data:`~apprentice.runs.expert.DEFAULT_STEPS`-like budget).
+            own defaults, with the safe default's budget).
         action_space: the task's single action space (for the safe default's learner).
         horizon: the task's ``max_episode_steps`` (None when it has none).
     """

@@ -5,14 +5,17 @@ soft, clipped double-Q target
 
 ``y = r + gamma (1 - terminated) (min_i Q'_i(s', a') - alpha log pi(a' | s'))``, ``a' ~ pi(. | s')``.
 
-Each gradient step, in this order (as the authors' code and stable-baselines3 do):
+Each gradient step computes three losses from the same parameters and applies them in one Adam
+step (as the authors' code does; stable-baselines3 steps them one after another):
 
-1. temperature: ``L(alpha) = -mean(log_alpha (log pi(a | s) + H_target))`` with ``a ~ pi(. | s)``
-   (held fixed), which raises ``alpha`` while the policy's entropy is below ``H_target``
-   (default ``-dim(A)``);
-2. critics: ``sum_i mean (Q_i(s, a) - y)^2``;
-3. actor: ``mean(alpha log pi(a | s) - min_i Q_i(s, a))``, reparameterised;
-4. targets: ``theta' <- tau theta + (1 - tau) theta'`` every ``target_update_interval`` steps.
+- temperature: ``L(alpha) = -mean(log_alpha (log pi(a | s) + H_target))`` with ``a ~ pi(. | s)``
+  (held fixed), which raises ``alpha`` while the policy's entropy is below ``H_target``
+  (default ``-dim(A)``);
+- critics: ``sum_i mean (Q_i(s, a) - y)^2``;
+- actor: ``mean(alpha log pi(a | s) - min_i Q_i(s, a))``, reparameterised, the critics held fixed;
+
+then moves the targets, ``theta' <- tau theta + (1 - tau) theta'``, every
+``target_update_interval`` steps.
 
 See :mod:`apprentice.rl.offpolicy` for collection, replay and the update-to-data ratio.
 """
@@ -28,7 +31,12 @@ from torch import nn
 
 from apprentice.config import check_fields
 from apprentice.registry import register
-from apprentice.rl.offpolicy import OffPolicyActorCritic, OffPolicyConfig, clipped_double_q_target
+from apprentice.rl.offpolicy import (
+    OffPolicyActorCritic,
+    OffPolicyConfig,
+    clipped_double_q_target,
+    critic_loss,
+)
 from apprentice.rl.replay import polyak
 
 
@@ -74,8 +82,11 @@ class SAC(OffPolicyActorCritic):
             -float(self.actor.dim) if cfg.target_entropy is None else float(cfg.target_entropy)
         )
         init = cfg.ent_coef_init if self.learn_alpha else cfg.ent_coef
-        self.log_alpha = nn.Parameter(torch.tensor(math.log(init)))
-        self.alpha_optimizer = torch.optim.Adam([self.log_alpha], lr=cfg.learning_rate)
+        self.log_alpha = nn.Parameter(torch.tensor(math.log(init)), requires_grad=self.learn_alpha)
+
+    def extra_parameters(self) -> list[nn.Parameter]:
+        """The temperature, when it is learned."""
+        return [self.log_alpha] if self.learn_alpha else []
 
     @property
     def alpha(self) -> float:
@@ -96,13 +107,6 @@ class SAC(OffPolicyActorCritic):
     ) -> dict[str, float]:
         cfg, actor = self.config, self.actor
         pi, log_prob = actor.sample(x, self.generator)
-        out: dict[str, float] = {}
-        if self.learn_alpha:
-            loss_alpha = temperature_loss(self.log_alpha, log_prob, self.target_entropy)
-            self.alpha_optimizer.zero_grad(set_to_none=True)
-            loss_alpha.backward()  # type: ignore[no-untyped-call]
-            self.alpha_optimizer.step()
-            out["alpha_loss"] = float(loss_alpha.detach())
         alpha = self.log_alpha.detach().exp()
         with torch.no_grad():
             next_a, next_log_prob = actor.sample(next_x, self.generator)
@@ -115,23 +119,26 @@ class SAC(OffPolicyActorCritic):
                 alpha,
             )
         q = self.q_values(x, actions)
-        out["critic_loss"] = self.step_critic(q, targets)
-        q_pi = self.q_values(x, pi).min(0).values
-        actor_loss = (alpha * log_prob - q_pi).mean()
-        self.step_actor(actor_loss)
+        loss_critic = critic_loss(q, targets)
+        q_pi = self.q_values(x, pi, frozen=True).min(0).values
+        loss_actor = (alpha * log_prob - q_pi).mean()
+        loss = loss_critic + loss_actor
+        out: dict[str, float] = {}
+        if self.learn_alpha:
+            loss_alpha = temperature_loss(self.log_alpha, log_prob, self.target_entropy)
+            loss = loss + loss_alpha
+            out["alpha_loss"] = float(loss_alpha.detach())
+        self.step(loss)
         if (self.gradient_steps + 1) % cfg.target_update_interval == 0:
             polyak(self.critic_target, self.critic, cfg.tau)
         out.update(
-            actor_loss=float(actor_loss.detach()),
+            critic_loss=float(loss_critic.detach()),
+            actor_loss=float(loss_actor.detach()),
             alpha=float(alpha),
             entropy=-float(log_prob.detach().mean()),
             q_mean=float(q.detach().mean()),
         )
         return out
-
-    def extra_optimizers(self) -> dict[str, torch.optim.Optimizer]:
-        """The temperature's optimizer."""
-        return {"alpha_optimizer": self.alpha_optimizer}
 
     def state_tensors(self) -> dict[str, torch.Tensor]:
         """The shared state and ``log_alpha``."""

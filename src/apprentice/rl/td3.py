@@ -5,8 +5,9 @@ Each gradient step fits both critics to the clipped double-Q target of a smoothe
 ``a' = clip(mu'(s') + clip(eps, -c, c), -1, 1)``, ``eps ~ N(0, sigma^2)``,
 ``y = r + gamma (1 - terminated) min_i Q'_i(s', a')``,
 
-and every ``policy_delay`` steps (the delayed actor) it takes one actor step on ``-mean Q_1(s,
-mu(s))`` and moves the actor's and the critics' targets by Polyak averaging. Exploration adds
+and every ``policy_delay`` steps (the delayed actor) adds the actor's loss ``-mean Q_1(s,
+mu(s))`` (the critics held fixed; both losses applied in one Adam step) and then moves the
+actor's and the critics' targets by Polyak averaging. Exploration adds
 ``N(0, action_noise^2)`` to ``mu(s)`` (in the actor's ``[-1, 1]`` units) and clips.
 
 See :mod:`apprentice.rl.offpolicy` for collection, replay and the update-to-data ratio.
@@ -23,7 +24,12 @@ from torch import nn
 
 from apprentice.config import check_fields
 from apprentice.registry import register
-from apprentice.rl.offpolicy import OffPolicyActorCritic, OffPolicyConfig, clipped_double_q_target
+from apprentice.rl.offpolicy import (
+    OffPolicyActorCritic,
+    OffPolicyConfig,
+    clipped_double_q_target,
+    critic_loss,
+)
 from apprentice.rl.replay import polyak
 
 
@@ -93,13 +99,17 @@ class TD3(OffPolicyActorCritic):
                 rewards, terminated, self.q_values(next_x, next_a, target=True), cfg.gamma
             )
         q = self.q_values(x, actions)
-        out = {"critic_loss": self.step_critic(q, targets), "q_mean": float(q.detach().mean())}
-        if (self.gradient_steps + 1) % cfg.policy_delay == 0:
-            actor_loss = -self.q_values(x, actor.deterministic(x))[0].mean()
-            self.step_actor(actor_loss)
+        loss = critic_loss(q, targets)
+        out = {"critic_loss": float(loss.detach()), "q_mean": float(q.detach().mean())}
+        delayed = (self.gradient_steps + 1) % cfg.policy_delay == 0
+        if delayed:
+            actor_loss = -self.q_values(x, actor.deterministic(x), frozen=True)[0].mean()
+            loss = loss + actor_loss
+            out["actor_loss"] = float(actor_loss.detach())
+        self.step(loss)
+        if delayed:
             polyak(self.critic_target, self.critic, cfg.tau)
             polyak(self.actor_target, actor.module, cfg.tau)
-            out["actor_loss"] = float(actor_loss.detach())
         return out
 
     def extra_modules(self) -> dict[str, nn.Module]:

@@ -10,6 +10,7 @@ from __future__ import annotations
 import dataclasses
 import time
 import warnings
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -84,6 +85,19 @@ def choose_preset(env_id: str, algo: str | None, preset: str) -> Preset:
     return chosen
 
 
+def new_learner(
+    env_id: str, algo: str | None, preset: str, overrides: Sequence[str], seed: int
+) -> tuple[Learner, Preset]:
+    """The learner a new run of ``apprentice expert train`` trains, and the preset it starts from.
+
+    ``overrides`` (``--set`` items) apply over the preset's settings.
+    """
+    chosen = choose_preset(env_id, algo, preset)
+    cls = registry.learner(chosen.algo)
+    config = build_config(cls.config_class, (*chosen.overrides(), *overrides))
+    return cls(config, seed=seed), chosen
+
+
 def _simulator_figures(raw: float | None, speed: float) -> dict[str, float]:
     """One env's raw steps/s and the run's share of the machine's limit, when measured."""
     if raw is None:
@@ -146,10 +160,9 @@ def train_expert(
         reward, total = saved, learner.span[1]
     else:
         folder.check_new(overwrite=overwrite)
-        chosen = choose_preset(args.env, args.algo, args.preset)
-        cls = registry.learner(chosen.algo)
-        config = build_config(cls.config_class, (*chosen.overrides(), *args.overrides))
-        learner = cls(config, seed=0 if args.seed is None else args.seed)
+        learner, chosen = new_learner(
+            args.env, args.algo, args.preset, args.overrides, 0 if args.seed is None else args.seed
+        )
         total = chosen.steps if args.steps is None else args.steps
         chosen = dataclasses.replace(chosen, steps=total)
     reward_fn: Any = None
