@@ -52,6 +52,7 @@ from apprentice.envs.vector import (
     cores,
     fastest_vectorization,
     limit_fraction,
+    make_vector,
     raw_steps_per_second,
 )
 from apprentice.eval import evaluate
@@ -234,8 +235,7 @@ def run_ours(env_id: str, seed: int, steps: int | None) -> dict[str, Any]:
     budget = steps or preset.steps
     n_envs = int(getattr(learner.config, "n_envs", 1))
     vector = fastest_vectorization(env_id, n_envs)
-    kwargs = {} if vector.mode == "native" else {"vectorization_mode": vector.mode}
-    env = make_vec(env_id, n_envs, **kwargs)
+    env = make_vector(env_id, n_envs, vector.mode)
     target = REFERENCE.get(env_id)
     if target is not None and env_id.endswith("-v5"):
         target *= MUJOCO_SHARE

@@ -113,3 +113,28 @@ def test_vectorization_choice():
         fastest_vectorization("Pendulum-v1", 4, "threads")
     assert raw_steps_per_second("Pendulum-v1", 0.05) > 1000
     assert limit_fraction(8000.0, 5000.0, 2) == pytest.approx(0.8)
+
+
+def test_worker_processes_step_the_same_episodes_as_one_process():
+    from functools import partial
+
+    import gymnasium as gym
+
+    from apprentice.envs import make
+    from apprentice.envs.vector import worker_vector_env, workers_for
+
+    fns = [partial(make, "Pendulum-v1", max_episode_steps=7)] * 4
+    pool, sync = worker_vector_env(fns, 2), gym.vector.SyncVectorEnv(fns)
+    try:
+        np.testing.assert_array_equal(pool.reset(seed=5)[0], sync.reset(seed=5)[0])
+        rng = np.random.default_rng(0)
+        for _ in range(20):  # episodes end at step 7 and reset themselves (NEXT_STEP)
+            a = rng.uniform(-2, 2, (4, 1)).astype(np.float32)
+            for x, y in zip(pool.step(a)[:4], sync.step(a)[:4], strict=True):
+                np.testing.assert_allclose(x, y, rtol=1e-6)
+        assert pool.single_action_space == sync.single_action_space
+    finally:
+        pool.close(), sync.close()
+    with pytest.raises(UserError, match="do not split into 3"):
+        worker_vector_env(fns, 3)
+    assert workers_for(6) in (1, 2, 3, 6) and 6 % workers_for(6) == 0

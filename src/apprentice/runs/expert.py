@@ -20,7 +20,7 @@ from gymnasium import spaces
 from apprentice import registry
 from apprentice.config import build_config
 from apprentice.envs import make_vec
-from apprentice.envs.vector import fastest_vectorization, limit_fraction
+from apprentice.envs.vector import fastest_vectorization, limit_fraction, make_vector
 from apprentice.errors import Note, UserError
 from apprentice.nn.networks import image_layout
 from apprentice.rewards import load_reward
@@ -187,9 +187,10 @@ def train_expert(
     )
     n_envs = int(getattr(learner.config, "n_envs", 1))
     vector = fastest_vectorization(args.env, n_envs, "sync" if wrappers else args.vectorize)
-    if vector.mode in ("sync", "async"):
-        wrappers = {**wrappers, "vectorization_mode": vector.mode}
-    env = make_vec(args.env, n_envs, **wrappers)
+    if wrappers:
+        env = make_vec(args.env, n_envs, **wrappers)
+    else:
+        env = make_vector(args.env, n_envs, vector.mode)
     eval_env = make_vec(args.env, min(n_envs, args.eval_episodes))
     next_save = [learner.env_steps + args.checkpoint_every]
 
