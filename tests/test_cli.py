@@ -850,7 +850,7 @@ def test_expert_train_uses_the_task_preset_and_says_so(tmp_path: Path) -> None:
         "1",
     ]
     proc = ok(run_cli(*args, "--preset", "none", "--set", "hidden_sizes=16", cwd=tmp_path))
-    assert "preset: none (sac's own defaults, 300 steps)" in proc.stderr
+    assert "preset: default/sac (300 steps) from safe defaults" in proc.stderr
     assert read_json(none / "train.json")["config"]["learning_rate"] == 3e-4
 
 

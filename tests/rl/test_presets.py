@@ -83,7 +83,7 @@ def test_resolve_picks_the_best_learner_then_the_asked_one_then_safe_defaults():
         presets.resolve("Mine-v0", None, "auto", action_space=unbounded, horizon=10).algo == "ppo"
     )
     none = presets.resolve("LunarLander-v3", None, "none", action_space=discrete, horizon=1000)
-    assert (none.name, none.settings) == ("none", {}) and "own defaults" in none.line()
+    assert none.name == "default/ppo" and none.settings["n_steps"] == 256  # as for a new task
     with pytest.raises(UserError, match="--preset 'fast'.*auto.*none"):
         presets.resolve("LunarLander-v3", None, "fast", action_space=discrete, horizon=1000)
 

@@ -58,7 +58,8 @@ def build() -> typer.Typer:
             str,
             typer.Option(
                 help="auto: the task's tuned settings where apprentice has them, safe defaults "
-                "elsewhere; none: the learner's own defaults. --set overrides either."
+                "elsewhere; none: the safe defaults, as for a task with no preset. --set "
+                "overrides either."
             ),
         ] = "auto",
         vectorize: Annotated[

@@ -42,7 +42,7 @@ class Preset:
     """The settings a run uses, and where they come from."""
 
     name: str
-    """``ENV/ALGO`` for a task's preset, ``default/ALGO`` for a safe default, ``none``."""
+    """``ENV/ALGO`` for a task's preset, ``default/ALGO`` for a safe default."""
     algo: str
     """The learner."""
     steps: int
@@ -62,8 +62,6 @@ class Preset:
 
     def line(self) -> str:
         """One line for the terminal: which settings, from where, and what they scored here."""
-        if self.name == "none":
-            return f"preset: none ({self.algo}'s own defaults, {self.steps} steps)"
         out = f"preset: {self.name} ({self.steps:,} steps) from {self.source}"
         score = self.measured.get("score")
         if score is not None:
@@ -152,17 +150,14 @@ def resolve(
     Args:
         env_id: the task.
         algo: the learner asked for, or None.
-        preset: ``auto`` (the task's preset, else the safe default) or ``none`` (the learner's
-            own defaults, with the safe default's budget).
+        preset: ``auto`` (the task's preset, else the safe default) or ``none`` (the safe
+            default, as for a task with no preset).
         action_space: the task's single action space (for the safe default's learner).
         horizon: the task's ``max_episode_steps`` (None when it has none).
     """
     if preset not in ("auto", "none"):
         raise UserError(f"--preset {preset!r}: give auto (the task's tuned settings) or none")
-    if preset == "none":
-        chosen = algo or safe_algo(action_space)
-        return Preset(name="none", algo=chosen, steps=default_budget(chosen, horizon))
-    known = presets_for(env_id)
+    known = {} if preset == "none" else presets_for(env_id)
     if algo is None and known:
         return next(iter(known.values()))
     if algo is not None and algo in known:

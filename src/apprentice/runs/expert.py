@@ -44,7 +44,7 @@ class ExpertArgs:
     """Env steps to train for (default: the preset's budget)."""
     preset: str = "auto"
     """``auto``: the task's tuned settings (:mod:`apprentice.rl.presets`), else safe defaults;
-    ``none``: the learner's own defaults."""
+    ``none``: the safe defaults, as for a task with no preset."""
     seed: int | None = None
     """Seed of everything random (default 0)."""
     overrides: tuple[str, ...] = ()
