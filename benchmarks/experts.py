@@ -14,8 +14,8 @@ score is the mean over 20 deterministic episodes after training.
 Reference scores are rl-zoo's published ones: ``benchmark.md`` in DLR-RM/rl-baselines3-zoo
 (commit 0088472b8cb6, one run per row, on the env ids of its time: LunarLander-v2, MuJoCo -v3).
 The pursuit game's is 62% of 1,000 new games won (90% of the exact optimum, 68.8%), scored as
-``benchmarks/pursuit.py`` scores it; it and the sensor car have no rl-zoo entry, so they run
-apprentice alone.
+``benchmarks/pursuit.py`` scores it; the sensor car's is its scripted expert's return (1,000
+steps without a crash). Neither has an rl-zoo entry, so they run apprentice alone.
 
 Env steps/s is training steps over training time. The simulator's limit is the cores times one
 env's raw steps/s under random actions (measured in the same cell): a run at 100% would keep
@@ -24,7 +24,7 @@ every core stepping the simulator and nothing else.
 Each (task, library, seed) cell writes one JSON record under ``--out`` as it finishes, so an
 interrupted run continues where it stopped (delete a record to rerun its cell).
 
-    pip install -e ".[bench]" && python benchmarks/experts.py --quick     # about 15 minutes
+    pip install -e ".[bench]" && python benchmarks/experts.py --quick     # about 13 minutes
     python benchmarks/experts.py --seeds 0,1,2                          # every task: many hours
     python benchmarks/experts.py --envs LunarLander-v3 --libs ours       # one task, one library
 
@@ -60,7 +60,7 @@ from apprentice.rl.presets import presets_for, tasks
 from apprentice.runs.expert import new_learner
 
 PURSUIT = "apprentice/PursuitEvasion-v0"
-QUICK = ("CartPole-v1", "Pendulum-v1", "LunarLander-v3")
+QUICK = ("CartPole-v1", "Pendulum-v1", "MountainCar-v0")
 EVAL_EPISODES = 10
 FINAL_EPISODES = 20
 REFERENCE = {
@@ -77,6 +77,7 @@ REFERENCE = {
     "Walker2d-v5": 4717.823,
     "Ant-v5": 5813.274,
     PURSUIT: 0.62,
+    "apprentice/SensorCar-v0": 309.5,
 }
 """The score each task's run should reach (see the module docstring)."""
 MUJOCO_SHARE = 0.9
@@ -390,7 +391,7 @@ def summarise(records: list[dict[str, Any]]) -> list[dict[str, Any]]:
                 "final": mean([c["final"] for c in cells]),
                 "finals": [c["final"] for c in cells],
                 "reached": f"{len(reached)}/{len(cells)}",
-                "time_to_target_s": mean(reached) if len(reached) == len(cells) else None,
+                "time_to_target_s": mean(reached),
                 "steps_per_s": mean([c["steps_per_s"] for c in cells]),
                 "limit_fraction": mean(
                     [c["limit_fraction"] for c in cells if "limit_fraction" in c]
@@ -442,6 +443,76 @@ def report(rows: list[dict[str, Any]], console: Console) -> None:
     console.print(table)
 
 
+def markdown(rows: list[dict[str, Any]]) -> str:
+    """The table as Markdown (what the README shows)."""
+    head = (
+        "| task | learner | reference | apprentice final (seeds) | sb3 final (seeds) | s to "
+        "reference apprentice | sb3 | env steps/s apprentice | sb3 | ratio | % of simulator "
+        "limit apprentice | sb3 |"
+    )
+    lines = [head, "|" + " --- |" * 12]
+    for row in rows:
+        o, p = row.get("ours", {}), row.get("sb3", {})
+
+        def finals(d: dict[str, Any]) -> str:
+            if not d:
+                return "—"
+            each = " / ".join(fmt(v) for v in d["finals"])
+            return f"{fmt(d['final'])} ({each})" if d["seeds"] > 1 else fmt(d["final"])
+
+        def to_ref(d: dict[str, Any]) -> str:
+            return "—" if not d else f"{fmt(d['time_to_target_s'], '.0f')} [{d['reached']}]"
+
+        def pct(d: dict[str, Any]) -> str:
+            v = d.get("limit_fraction") if d else None
+            return fmt(None if v is None else 100 * v, ".1f")
+
+        lines.append(
+            f"| {row['env']} | {o.get('algo', p.get('algo', ''))} | {fmt(row['reference'], '.4g')} "
+            f"| {finals(o)} | {finals(p)} | {to_ref(o)} | {to_ref(p)} | "
+            f"{fmt(o.get('steps_per_s'), ',.0f')} | {fmt(p.get('steps_per_s'), ',.0f')} | "
+            f"{fmt(row.get('speed_ratio'), '.2f')} | {pct(o)} | {pct(p)} |"
+        )
+    return "\n".join(lines)
+
+
+def gradient_steps(console: Console) -> dict[str, float]:
+    """Milliseconds per SAC gradient step, (256, 256) networks, 256-row minibatches, on Pendulum-v1.
+
+    apprentice's and stable-baselines3's, on one torch thread and on two, after 1,000 warm-up
+    steps; the figures behind SAC's thread choice and the Pendulum row's speed ratio.
+    """
+    from stable_baselines3 import SAC as SB3SAC
+
+    from apprentice.rl import SAC, SACConfig
+
+    out: dict[str, float] = {}
+    before = torch.get_num_threads()
+    for threads in (1, 2):
+        torch.set_num_threads(threads)
+        ours = SAC(SACConfig(learning_starts=500, threads=threads), seed=0)
+        ours.learn("Pendulum-v1", 1000, progress=False)
+        start, steps0 = time.perf_counter(), ours.gradient_steps
+        ours.learn("Pendulum-v1", 1000, progress=False)
+        out[f"apprentice_{threads}"] = (time.perf_counter() - start) / (
+            ours.gradient_steps - steps0
+        )
+        peer = SB3SAC("MlpPolicy", "Pendulum-v1", learning_starts=500, seed=0, device="cpu")
+        peer.learn(1000)
+        start = time.perf_counter()
+        peer.learn(1000, reset_num_timesteps=False)
+        out[f"sb3_{threads}"] = (time.perf_counter() - start) / 1000
+    torch.set_num_threads(before)
+    table = Table(title="ms per SAC gradient step (env step included), Pendulum-v1")
+    for col in ("threads", "apprentice", "stable-baselines3", "ratio"):
+        table.add_column(col, justify="right")
+    for threads in (1, 2):
+        a, b = out[f"apprentice_{threads}"], out[f"sb3_{threads}"]
+        table.add_row(str(threads), f"{1000 * a:.2f}", f"{1000 * b:.2f}", f"{b / a:.2f}x")
+    console.print(table)
+    return out
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--quick", action="store_true", help=f"only {', '.join(QUICK)}, seed 0")
@@ -452,8 +523,27 @@ def main() -> None:
     parser.add_argument("--seeds", default="0,1,2")
     parser.add_argument("--steps", type=int, default=0, help="override every budget (smoke runs)")
     parser.add_argument("--out", type=Path, default=Path(__file__).parent / "results" / "experts")
+    parser.add_argument(
+        "--report", action="store_true", help="run nothing: the table of every record in --out"
+    )
+    parser.add_argument(
+        "--gradient-steps",
+        action="store_true",
+        help="only time SAC gradient steps (1 and 2 threads)",
+    )
     args = parser.parse_args()
-    console = Console()
+    console = Console(width=200)
+    if args.gradient_steps:
+        times = gradient_steps(console)
+        args.out.mkdir(parents=True, exist_ok=True)
+        (args.out / "gradient_steps.json").write_text(json.dumps(times, indent=2))
+        return
+    if args.report:
+        files = sorted(f for f in args.out.glob("*--*--seed*.json"))
+        rows = summarise([json.loads(f.read_text()) for f in files])
+        report(rows, console)
+        console.print(markdown(rows))
+        return
     envs = args.envs.split(",") if args.envs else (list(QUICK) if args.quick else list(tasks()))
     seeds = [0] if args.quick and args.seeds == "0,1,2" else [int(s) for s in args.seeds.split(",")]
     libs = args.libs.split(",")
