@@ -454,11 +454,13 @@ def markdown(rows: list[dict[str, Any]]) -> str:
     for row in rows:
         o, p = row.get("ours", {}), row.get("sb3", {})
 
-        def finals(d: dict[str, Any]) -> str:
+        spec = ".3f" if row["env"] == PURSUIT else ".1f"
+
+        def finals(d: dict[str, Any], spec: str = spec) -> str:
             if not d:
                 return "—"
-            each = " / ".join(fmt(v) for v in d["finals"])
-            return f"{fmt(d['final'])} ({each})" if d["seeds"] > 1 else fmt(d["final"])
+            each = " / ".join(fmt(v, spec) for v in d["finals"])
+            return f"{fmt(d['final'], spec)} ({each})" if d["seeds"] > 1 else fmt(d["final"], spec)
 
         def to_ref(d: dict[str, Any]) -> str:
             return "—" if not d else f"{fmt(d['time_to_target_s'], '.0f')} [{d['reached']}]"

@@ -856,7 +856,7 @@ def test_expert_train_uses_the_task_preset_and_says_so(tmp_path: Path) -> None:
 
 def test_expert_presets_lists_the_tasks(tmp_path: Path) -> None:
     proc = ok(run_cli("expert", "presets", cwd=tmp_path))
-    for text in ("LunarLander-v3", "Hopper-v5", "td3", "rl-zoo"):
+    for text in ("LunarLander-v3", "Hopper-v5", "td3", "dqn"):
         assert text in proc.stdout
 
 
