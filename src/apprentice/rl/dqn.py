@@ -50,14 +50,14 @@ from apprentice.errors import UserError
 from apprentice.nn.networks import check_network_fields
 from apprentice.nn.q_policy import QPolicy
 from apprentice.registry import Kind, register
-from apprentice.rl.common import RewardFn, RolloutCollector, call_reward_fn
+from apprentice.rl.common import RewardFn, RolloutCollector
 from apprentice.rl.learner import (
     Learner,
     generator_tensor,
     load_optimizer_tensors,
     optimizer_tensors,
 )
-from apprentice.rl.replay import ReplayBuffer, polyak
+from apprentice.rl.replay import ReplayBuffer, polyak, rollout_transitions
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -255,22 +255,7 @@ class DQN(Learner):
 
         rollout = self.collector.collect(act, self.config.train_freq)
         self.episode_stats = self.collector.stats.pop()
-        valid = rollout.valid
-        obs_v, next_v = rollout.obs[:-1].numpy()[valid], rollout.next_obs()[valid]
-        act_v, term_v = rollout.env_actions[valid], rollout.terminated[valid]
-        if reward_fn is not None:
-            rewards_v = call_reward_fn(reward_fn, obs_v, act_v, next_v, term_v)
-        else:
-            rewards_v = rollout.rewards[valid]
-        batch = Transitions(
-            obs=obs_v,
-            actions=act_v,
-            next_obs=next_v,
-            terminated=term_v,
-            truncated=rollout.truncated[valid]
-            & ~term_v,  # a terminal state is terminal, limit or not
-            rewards=rewards_v,
-        )
+        batch = rollout_transitions(rollout, reward_fn)
         self.buffer.add(batch)
         return batch
 

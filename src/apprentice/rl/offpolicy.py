@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import itertools
 import math
+from abc import abstractmethod
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any, ClassVar
@@ -34,7 +35,7 @@ from apprentice.errors import UserError
 from apprentice.nn.networks import ACTIVATIONS, check_network_fields, input_dim
 from apprentice.nn.squashed_policy import SquashedPolicy, check_bounded
 from apprentice.registry import Kind
-from apprentice.rl.common import RewardFn, RolloutCollector, RunningMeanStd, call_reward_fn
+from apprentice.rl.common import RewardFn, RolloutCollector, RunningMeanStd
 from apprentice.rl.learner import (
     Learner,
     auto_threads,
@@ -42,7 +43,7 @@ from apprentice.rl.learner import (
     load_optimizer_tensors,
     optimizer_tensors,
 )
-from apprentice.rl.replay import ReplayBuffer
+from apprentice.rl.replay import ReplayBuffer, rollout_transitions
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -248,9 +249,9 @@ class OffPolicyActorCritic(Learner):
     def _start(self, env: VectorEnv) -> None:
         self.collector = RolloutCollector(env, seed=int(self.rng.integers(2**31)))
 
+    @abstractmethod
     def explore(self, x: torch.Tensor) -> torch.Tensor:
         """Exploring actions in ``[-1, 1]`` for encoded observations (after ``learning_starts``)."""
-        raise NotImplementedError
 
     def collect(self, reward_fn: RewardFn | None = None) -> Transitions:
         """``train_freq`` vector steps, added to the replay buffer and returned."""
@@ -270,24 +271,10 @@ class OffPolicyActorCritic(Learner):
 
         rollout = self.collector.collect(act, self.config.train_freq)
         self.episode_stats = self.collector.stats.pop()
-        valid = rollout.valid
-        obs_v, next_v = rollout.obs[:-1].numpy()[valid], rollout.next_obs()[valid]
-        act_v, term_v = rollout.env_actions[valid], rollout.terminated[valid]
-        if reward_fn is not None:
-            rewards_v = call_reward_fn(reward_fn, obs_v, act_v, next_v, term_v)
-        else:
-            rewards_v = rollout.rewards[valid]
-        batch = Transitions(
-            obs=obs_v,
-            actions=act_v,
-            next_obs=next_v,
-            terminated=term_v,
-            truncated=rollout.truncated[valid] & ~term_v,
-            rewards=rewards_v,
-        )
+        batch = rollout_transitions(rollout, reward_fn)
         self.buffer.add(batch)
-        if self.obs_rms is not None and len(obs_v):
-            self.obs_rms.update(obs_v.reshape(len(obs_v), -1).astype(np.float64))
+        if self.obs_rms is not None and len(batch):
+            self.obs_rms.update(batch.obs.reshape(len(batch), -1).astype(np.float64))
             module = actor.module
             module.obs_mean.copy_(torch.from_numpy(self.obs_rms.mean))  # type: ignore[union-attr]
             module.obs_var.copy_(torch.from_numpy(self.obs_rms.var))  # type: ignore[union-attr]
@@ -327,6 +314,7 @@ class OffPolicyActorCritic(Learner):
         out["gradient_steps"] = float(due)
         return out
 
+    @abstractmethod
     def _gradient_step(
         self,
         x: torch.Tensor,
@@ -336,7 +324,6 @@ class OffPolicyActorCritic(Learner):
         next_x: torch.Tensor,
     ) -> dict[str, float]:
         """One gradient step on an encoded minibatch (actions in ``[-1, 1]``); its metrics."""
-        raise NotImplementedError
 
     def q_values(
         self, x: torch.Tensor, actions: torch.Tensor, *, target: bool = False, frozen: bool = False

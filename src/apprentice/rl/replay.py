@@ -17,7 +17,7 @@ import torch
 from torch import nn
 
 from apprentice.data.types import Transitions
-from apprentice.rl.common import RewardFn, call_reward_fn
+from apprentice.rl.common import RewardFn, Rollout, call_reward_fn
 
 
 def polyak(target: nn.Module, online: nn.Module, tau: float) -> None:
@@ -28,6 +28,29 @@ def polyak(target: nn.Module, online: nn.Module, tau: float) -> None:
                 t.copy_(o)
             else:
                 t.lerp_(o, tau)
+
+
+def rollout_transitions(rollout: Rollout, reward_fn: RewardFn | None) -> Transitions:
+    """A rollout's real transitions (``NEXT_STEP`` reset steps left out), rewards by ``reward_fn``.
+
+    A step that reaches a terminal state exactly at a time limit is terminated only: a terminal
+    state is terminal, limit or not.
+    """
+    valid = rollout.valid
+    obs, next_obs = rollout.obs[:-1].numpy()[valid], rollout.next_obs()[valid]
+    actions, terminated = rollout.env_actions[valid], rollout.terminated[valid]
+    if reward_fn is not None:
+        rewards = call_reward_fn(reward_fn, obs, actions, next_obs, terminated)
+    else:
+        rewards = rollout.rewards[valid]
+    return Transitions(
+        obs=obs,
+        actions=actions,
+        next_obs=next_obs,
+        terminated=terminated,
+        truncated=rollout.truncated[valid] & ~terminated,
+        rewards=rewards,
+    )
 
 
 class ReplayBuffer:
