@@ -26,8 +26,8 @@ from torch import nn
 
 from apprentice.errors import UserError
 from apprentice.nn.networks import build_network, default_architecture, flat_dim, image_layout
-from apprentice.nn.policy import Policy, check_batch, register_kind
-from apprentice.nn.torch_policy import ObservationEncoder, PolicyModule
+from apprentice.nn.policy import check_batch, register_kind
+from apprentice.nn.torch_policy import ModulePolicy, ObservationEncoder, PolicyModule
 from apprentice.saved import load_weights
 
 LOG_STD_MIN, LOG_STD_MAX = -20.0, 2.0
@@ -55,7 +55,7 @@ def squash_correction(u: torch.Tensor) -> torch.Tensor:
     return (2.0 * (math.log(2.0) - u - nn.functional.softplus(-2.0 * u))).sum(-1)
 
 
-class SquashedPolicy(Policy):
+class SquashedPolicy(ModulePolicy):
     """A tanh-squashed actor for a bounded ``Box`` action space.
 
     Args:
@@ -110,33 +110,6 @@ class SquashedPolicy(Policy):
         self.module.eval()
         self._generator = torch.Generator()
         self.seed(seed)
-
-    @property
-    def generator(self) -> torch.Generator:
-        """The generator action sampling draws from."""
-        return self._generator
-
-    def seed(self, seed: int | None) -> None:
-        """Reseed action sampling (from fresh entropy when ``seed`` is None)."""
-        if seed is None:
-            self._generator.seed()
-        else:
-            self._generator.manual_seed(seed)
-
-    def parameters(self) -> Any:
-        """The trainable parameters (for an optimizer)."""
-        return self.module.parameters()
-
-    def obs_stats(self) -> tuple[torch.Tensor, torch.Tensor] | None:
-        """``(mean, var)`` of the observation normaliser, or None without one."""
-        m = self.module
-        if m.obs_mean is None or m.obs_var is None:
-            return None
-        return m.obs_mean, m.obs_var
-
-    def encode(self, obs: np.ndarray | torch.Tensor) -> torch.Tensor:
-        """Observation batch as the network's float input."""
-        return self.encoder(obs, self.obs_stats())
 
     def mean_log_std(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor | None]:
         """Pre-squash mean (and clamped ``log_std`` when stochastic) for encoded input ``x``."""

@@ -106,7 +106,46 @@ class PolicyModule(nn.Module):
         return out
 
 
-class TorchPolicy(Policy):
+class ModulePolicy(Policy):
+    """What a policy around a :class:`PolicyModule` shares.
+
+    Its parameters, sampling generator, observation statistics and encoding; the subclass sets
+    ``self.module``, ``self.encoder`` and ``self._generator``.
+    """
+
+    module: PolicyModule
+    encoder: ObservationEncoder
+    _generator: torch.Generator
+
+    def parameters(self) -> Any:
+        """The trainable parameters (for an optimizer)."""
+        return self.module.parameters()
+
+    @property
+    def generator(self) -> torch.Generator:
+        """The generator action sampling draws from."""
+        return self._generator
+
+    def seed(self, seed: int | None) -> None:
+        """Reseed action sampling (from fresh entropy when ``seed`` is None)."""
+        if seed is None:
+            self._generator.seed()
+        else:
+            self._generator.manual_seed(seed)
+
+    def obs_stats(self) -> tuple[torch.Tensor, torch.Tensor] | None:
+        """``(mean, var)`` of the observation normaliser, or None without one."""
+        m = self.module
+        if m.obs_mean is None or m.obs_var is None:
+            return None
+        return m.obs_mean, m.obs_var
+
+    def encode(self, obs: np.ndarray | torch.Tensor) -> torch.Tensor:
+        """Observation batch as the network's float input."""
+        return self.encoder(obs, self.obs_stats())
+
+
+class TorchPolicy(ModulePolicy):
     """A policy network (MLP for vectors, CNN for images) and its action distribution.
 
     Args:
@@ -158,33 +197,6 @@ class TorchPolicy(Policy):
         self.module.eval()  # acting mode (batch norm uses its running statistics); BC trains in train()
         self._generator = torch.Generator()
         self.seed(seed)
-
-    def parameters(self) -> Any:
-        """The trainable parameters (for an optimizer)."""
-        return self.module.parameters()
-
-    @property
-    def generator(self) -> torch.Generator:
-        """The generator action sampling draws from."""
-        return self._generator
-
-    def seed(self, seed: int | None) -> None:
-        """Reseed action sampling (from fresh entropy when ``seed`` is None)."""
-        if seed is None:
-            self._generator.seed()
-        else:
-            self._generator.manual_seed(seed)
-
-    def obs_stats(self) -> tuple[torch.Tensor, torch.Tensor] | None:
-        """``(mean, var)`` of the observation normaliser, or None without one."""
-        m = self.module
-        if m.obs_mean is None or m.obs_var is None:
-            return None
-        return m.obs_mean, m.obs_var
-
-    def encode(self, obs: np.ndarray | torch.Tensor) -> torch.Tensor:
-        """Observation batch as the network's float input."""
-        return self.encoder(obs, self.obs_stats())
 
     def dist_params(self, obs: np.ndarray | torch.Tensor) -> torch.Tensor:
         """Distribution parameters per observation (logits, or ``[mean, log_std]``)."""
