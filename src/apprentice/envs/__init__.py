@@ -12,6 +12,9 @@ works after ``import apprentice`` (or as ``gymnasium.make("apprentice.envs:appre
 - ``apprentice/LaneFollowing-v0`` and ``apprentice/LaneFollowingBinary-v0``: the Duckietown thesis's lane
   following from RGB and from road-thresholded camera images, on Gymnasium's CarRacing-v3
   (:func:`apprentice.envs.driving.lane_following`; needs the ``box2d`` extra).
+- ``apprentice/FixedHorizon<Task>``: any task whose episodes always last its time limit, as the
+  seals benchmark's variants (``apprentice/FixedHorizonCartPole-v1``; :mod:`apprentice.envs.
+  fixed_horizon`).
 """
 
 from __future__ import annotations
@@ -23,6 +26,11 @@ from typing import Any
 import gymnasium as gym
 from gymnasium.vector import VectorEnv
 
+from apprentice.envs.fixed_horizon import (
+    FIXED_HORIZON_TASKS,
+    fixed_horizon_id,
+    register_fixed_horizon,
+)
 from apprentice.errors import UserError
 
 if "apprentice/PursuitEvasion-v0" not in gym.registry:
@@ -37,6 +45,9 @@ if "apprentice/SensorCar-v0" not in gym.registry:
         entry_point="apprentice.envs.sensor_car:SensorCarEnv",
         max_episode_steps=1000,
     )
+
+for _task in FIXED_HORIZON_TASKS:
+    register_fixed_horizon(fixed_horizon_id(_task))
 
 for _name in ("GridWorld", "ObjectWorld"):
     if f"apprentice/{_name}-v0" not in gym.registry:
@@ -64,11 +75,11 @@ def _unknown(env_id: str, exc: Exception) -> UserError:
 
 
 def _register_optional(env_id: str) -> None:
-    """Import highway-env (the ``highway`` extra), if installed, for an unregistered id.
+    """Register an unregistered id: a fixed-horizon variant, or highway-env's (if installed).
 
-    Importing it registers ``merge-v0``, ``highway-fast-v0`` and its other ids.
+    Importing highway-env registers ``merge-v0``, ``highway-fast-v0`` and its other ids.
     """
-    if env_id not in gym.registry:
+    if env_id not in gym.registry and not register_fixed_horizon(env_id):
         with contextlib.suppress(ImportError):
             import highway_env  # noqa: F401
 
