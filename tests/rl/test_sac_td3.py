@@ -178,9 +178,9 @@ def test_reward_fn_relabels_replayed_transitions(name):
     seen = []
     step = learner._gradient_step
 
-    def spy(x, actions, rewards, terminated, next_x):
-        seen.append(rewards.clone())
-        return step(x, actions, rewards, terminated, next_x)
+    def spy(mb):
+        seen.append(mb.rewards.clone())
+        return step(mb)
 
     learner._gradient_step = spy
     batch = learner.collect(reward_fn=reward_fn)

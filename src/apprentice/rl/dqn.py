@@ -34,6 +34,7 @@ supported; see :mod:`apprentice.rl.common`.
 from __future__ import annotations
 
 import copy
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
@@ -57,7 +58,10 @@ from apprentice.rl.learner import (
     load_optimizer_tensors,
     optimizer_tensors,
 )
-from apprentice.rl.replay import ReplayBuffer, polyak, rollout_transitions
+from apprentice.rl.replay import ReplayBuffer, ReplaySource, polyak, rollout_transitions
+
+DQNObjective = Callable[["DQN", dict[str, np.ndarray]], tuple[torch.Tensor, torch.Tensor]]
+"""A loss replacing DQN's TD loss: ``objective(learner, minibatch) -> (loss, Q(s, a))``."""
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -217,6 +221,11 @@ class DQN(Learner):
         self.generator = torch.Generator().manual_seed(self.seed + 2)
         """Draws replay minibatches."""
         self.buffer = ReplayBuffer(cfg.buffer_size, observation_space)
+        self.replay: ReplaySource = self.buffer
+        """Where minibatches come from (an imitation algorithm may mix demonstrations in)."""
+        self.objective: DQNObjective | None = None
+        """Replaces the TD loss when set: ``objective(learner, minibatch) -> (loss, Q(s, a))``
+        (IQ-Learn's inverse soft-Q objective)."""
         self.target_steps = 0
         """``env_steps`` up to which target updates have been applied."""
         self.gradient_steps = 0
@@ -278,21 +287,9 @@ class DQN(Learner):
         params = list(policy.module.parameters())
         losses, qs = [], []
         for _ in range(cfg.gradient_steps):
-            mb = self.buffer.sample(cfg.batch_size, self.generator, self.reward_fn)
-            with torch.no_grad():
-                next_q_target = self.target_net(policy.encode(mb["next_obs"]))
-                next_q_online = policy.q_values(mb["next_obs"]) if cfg.double_dqn else None
-                targets = td_targets(
-                    torch.from_numpy(mb["rewards"]),
-                    torch.from_numpy(mb["terminated"]),
-                    next_q_target,
-                    next_q_online,
-                    cfg.gamma,
-                    cfg.double_dqn,
-                )
-            actions = torch.from_numpy(mb["actions"] - policy.start)
-            q_taken = policy.q_values(mb["obs"]).gather(1, actions[:, None])[:, 0]
-            loss = td_loss(q_taken, targets, cfg.huber)
+            mb = self.replay.sample(cfg.batch_size, self.generator, self.reward_fn)
+            objective = self.objective or DQN.td_objective
+            loss, q_taken = objective(self, mb)
             self.optimizer.zero_grad(set_to_none=True)
             loss.backward()  # type: ignore[no-untyped-call]
             if cfg.max_grad_norm > 0:
@@ -305,6 +302,29 @@ class DQN(Learner):
             loss=float(np.mean(losses)), q_mean=float(np.mean(qs)), gradient_steps=len(losses)
         )
         return out
+
+    def td_objective(self, mb: dict[str, np.ndarray]) -> tuple[torch.Tensor, torch.Tensor]:
+        """The TD loss of a minibatch (see the module docstring) and ``Q(s, a)``."""
+        cfg, policy = self.config, self.q_policy
+        with torch.no_grad():
+            next_q_target = self.target_net(policy.encode(mb["next_obs"]))
+            next_q_online = policy.q_values(mb["next_obs"]) if cfg.double_dqn else None
+            targets = td_targets(
+                torch.from_numpy(mb["rewards"]),
+                torch.from_numpy(mb["terminated"]),
+                next_q_target,
+                next_q_online,
+                cfg.gamma,
+                cfg.double_dqn,
+            )
+        q_taken = self.q_taken(mb)
+        return td_loss(q_taken, targets, cfg.huber), q_taken
+
+    def q_taken(self, mb: dict[str, np.ndarray]) -> torch.Tensor:
+        """``Q(s, a)`` of a minibatch's rows."""
+        policy = self.q_policy
+        actions = torch.from_numpy(mb["actions"] - policy.start)
+        return policy.q_values(mb["obs"]).gather(1, actions[:, None])[:, 0]
 
     # -- checkpoint state ----------------------------------------------------------------------
     def state_tensors(self) -> dict[str, torch.Tensor]:

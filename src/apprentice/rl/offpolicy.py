@@ -19,7 +19,7 @@ from __future__ import annotations
 import itertools
 import math
 from abc import abstractmethod
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
@@ -43,7 +43,7 @@ from apprentice.rl.learner import (
     load_optimizer_tensors,
     optimizer_tensors,
 )
-from apprentice.rl.replay import ReplayBuffer, rollout_transitions
+from apprentice.rl.replay import ReplayBuffer, ReplaySource, rollout_transitions
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -95,6 +95,29 @@ class OffPolicyConfig:
             nonnegative=("learning_starts", "threads"),
         )
         check_network_fields(self)
+
+
+@dataclass(frozen=True)
+class Minibatch:
+    """A replayed minibatch, encoded: observations as the networks read them, unit actions."""
+
+    x: torch.Tensor
+    """Encoded observations ``s``."""
+    actions: torch.Tensor
+    """Actions in the actor's ``[-1, 1]`` units."""
+    rewards: torch.Tensor
+    terminated: torch.Tensor
+    next_x: torch.Tensor
+    """Encoded next observations ``s'``."""
+    expert: torch.Tensor | None = None
+    """True for demonstrated rows, where the replay mixes them in (None: it does not)."""
+
+
+CriticObjective = Callable[
+    ["OffPolicyActorCritic", Minibatch, torch.Tensor], tuple[torch.Tensor, torch.Tensor]
+]
+"""A loss replacing the critics' TD loss: ``objective(learner, minibatch, alpha) -> (loss, q)``
+with ``q`` the critics' ``Q_i(s, a)``, shape ``(2, batch)``."""
 
 
 # -- networks -----------------------------------------------------------------------------------
@@ -205,6 +228,11 @@ class OffPolicyActorCritic(Learner):
         self.generator = torch.Generator().manual_seed(self.seed + 2)
         """Draws replay minibatches and the noise of the update."""
         self.buffer = ReplayBuffer(cfg.buffer_size, observation_space, box)
+        self.replay: ReplaySource = self.buffer
+        """Where minibatches come from (an imitation algorithm may mix demonstrations in)."""
+        self.objective: CriticObjective | None = None
+        """Replaces the critics' TD loss when set (SAC only; IQ-Learn's inverse soft-Q
+        objective): ``objective(learner, minibatch, alpha) -> (loss, Q_i(s, a))``."""
         self.obs_rms = RunningMeanStd(policy.module.obs_mean.shape) if cfg.normalize_obs else None  # type: ignore[union-attr]
         self.gradient_steps = 0
         """Gradient steps taken so far."""
@@ -297,15 +325,17 @@ class OffPolicyActorCritic(Learner):
             return out
         sums: dict[str, float] = {}
         for _ in range(due):
-            mb = self.buffer.sample(cfg.batch_size, self.generator, self.reward_fn)
-            x = actor.encode(mb["obs"])
-            next_x = actor.encode(mb["next_obs"])
+            mb = self.replay.sample(cfg.batch_size, self.generator, self.reward_fn)
+            expert = mb.get("expert")
             metrics = self._gradient_step(
-                x,
-                actor.to_unit(mb["actions"]),
-                torch.from_numpy(mb["rewards"]),
-                torch.from_numpy(mb["terminated"]),
-                next_x,
+                Minibatch(
+                    x=actor.encode(mb["obs"]),
+                    actions=actor.to_unit(mb["actions"]),
+                    rewards=torch.from_numpy(mb["rewards"]),
+                    terminated=torch.from_numpy(mb["terminated"]),
+                    next_x=actor.encode(mb["next_obs"]),
+                    expert=None if expert is None else torch.from_numpy(expert),
+                )
             )
             self.gradient_steps += 1
             for k, v in metrics.items():
@@ -315,15 +345,8 @@ class OffPolicyActorCritic(Learner):
         return out
 
     @abstractmethod
-    def _gradient_step(
-        self,
-        x: torch.Tensor,
-        actions: torch.Tensor,
-        rewards: torch.Tensor,
-        terminated: torch.Tensor,
-        next_x: torch.Tensor,
-    ) -> dict[str, float]:
-        """One gradient step on an encoded minibatch (actions in ``[-1, 1]``); its metrics."""
+    def _gradient_step(self, mb: Minibatch) -> dict[str, float]:
+        """One gradient step on an encoded minibatch; its metrics."""
 
     def q_values(
         self, x: torch.Tensor, actions: torch.Tensor, *, target: bool = False, frozen: bool = False

@@ -5,11 +5,16 @@ uniform minibatches. Given a ``reward_fn`` when sampling, it relabels the miniba
 adversarial or IRL reward changes while the buffer still holds transitions collected under its
 older versions, so the learner must see the current reward of every replayed transition, not
 the one stored when it was collected.
+
+A learner draws its minibatches from ``learner.replay``, the buffer itself unless an imitation
+algorithm puts a :class:`MixedReplay` there: a share of every minibatch then comes from the
+demonstrations (SQIL's and IQ-Learn's balanced sampling), with an ``expert`` column saying
+which rows did.
 """
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, Protocol
 
 import gymnasium as gym
 import numpy as np
@@ -131,3 +136,77 @@ class ReplayBuffer:
         for name in self.FIELDS:
             getattr(self, name)[:size] = tensors[f"{prefix}.{name}"].numpy()
         self.size, self.pos = size, size % self.capacity
+
+
+class ReplaySource(Protocol):
+    """What a learner draws minibatches from (:class:`ReplayBuffer` or :class:`MixedReplay`)."""
+
+    def sample(
+        self, batch_size: int, generator: torch.Generator, reward_fn: RewardFn | None = None
+    ) -> dict[str, np.ndarray]:
+        """A minibatch of :attr:`ReplayBuffer.FIELDS` (and ``expert``, where it mixes)."""
+        ...
+
+
+class MixedReplay:
+    """Minibatches with ``round(fraction * batch_size)`` rows from the demonstrations.
+
+    The rest come from the learner's ``buffer``. With ``labels = (learner, expert)`` every
+    buffer row is rewarded ``learner`` and every demonstrated row ``expert`` (SQIL: 0 and 1);
+    without, ``reward_fn`` (or the demonstrations' own rewards, or 0) label them. Every
+    minibatch has a boolean ``expert`` column, True for the demonstrated rows (first).
+
+    Args:
+        buffer: the learner's replay buffer.
+        demos: the demonstrated transitions (actions in the buffer's dtype).
+        fraction: share of each minibatch drawn from ``demos``, in ``[0, 1]``.
+        labels: constant rewards of buffer rows and demonstrated rows, or None.
+    """
+
+    def __init__(
+        self,
+        buffer: ReplayBuffer,
+        demos: Transitions,
+        fraction: float,
+        labels: tuple[float, float] | None = None,
+    ) -> None:
+        if not 0.0 <= fraction <= 1.0:
+            raise ValueError(f"MixedReplay: fraction must be in [0, 1], got {fraction}")
+        if len(demos) == 0:
+            raise ValueError("MixedReplay: the demonstrations hold no transitions")
+        self.buffer, self.fraction, self.labels = buffer, float(fraction), labels
+        self.demos: dict[str, np.ndarray] = {
+            "obs": np.asarray(demos.obs, dtype=buffer.obs.dtype),
+            "actions": np.asarray(demos.actions, dtype=buffer.actions.dtype).reshape(
+                len(demos), *buffer.actions.shape[1:]
+            ),
+            "next_obs": np.asarray(demos.next_obs, dtype=buffer.obs.dtype),
+            "terminated": np.asarray(demos.terminated, dtype=bool),
+            "rewards": (
+                np.zeros(len(demos), np.float32)
+                if demos.rewards is None
+                else np.asarray(demos.rewards, np.float32)
+            ),
+        }
+
+    def sample(
+        self, batch_size: int, generator: torch.Generator, reward_fn: RewardFn | None = None
+    ) -> dict[str, np.ndarray]:
+        """Demonstrated rows, then buffer rows (see the class docs)."""
+        n_demo = round(self.fraction * batch_size) if self.buffer.size else batch_size
+        idx = torch.randint(len(self.demos["obs"]), (n_demo,), generator=generator).numpy()
+        demo = {name: self.demos[name][idx] for name in ReplayBuffer.FIELDS}
+        parts = [demo]
+        if n_demo < batch_size:
+            parts.append(self.buffer.sample(batch_size - n_demo, generator))
+        out = {name: np.concatenate([p[name] for p in parts]) for name in ReplayBuffer.FIELDS}
+        out["expert"] = np.arange(batch_size) < n_demo
+        if self.labels is not None:
+            out["rewards"] = np.where(out["expert"], self.labels[1], self.labels[0]).astype(
+                np.float32
+            )
+        elif reward_fn is not None:
+            out["rewards"] = call_reward_fn(
+                reward_fn, out["obs"], out["actions"], out["next_obs"], out["terminated"]
+            )
+        return out

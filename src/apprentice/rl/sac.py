@@ -32,6 +32,7 @@ from torch import nn
 from apprentice.config import check_fields
 from apprentice.registry import register
 from apprentice.rl.offpolicy import (
+    Minibatch,
     OffPolicyActorCritic,
     OffPolicyConfig,
     clipped_double_q_target,
@@ -97,29 +98,27 @@ class SAC(OffPolicyActorCritic):
         """A sample of the squashed Gaussian."""
         return self.actor.sample(x, self.actor.generator)[0]
 
-    def _gradient_step(
-        self,
-        x: torch.Tensor,
-        actions: torch.Tensor,
-        rewards: torch.Tensor,
-        terminated: torch.Tensor,
-        next_x: torch.Tensor,
-    ) -> dict[str, float]:
-        cfg, actor = self.config, self.actor
-        pi, log_prob = actor.sample(x, self.generator)
-        alpha = self.log_alpha.detach().exp()
+    def td_objective(self, mb: Minibatch, alpha: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """The critics' soft TD loss (see the module docstring) and ``Q_i(s, a)``."""
         with torch.no_grad():
-            next_a, next_log_prob = actor.sample(next_x, self.generator)
+            next_a, next_log_prob = self.actor.sample(mb.next_x, self.generator)
             targets = clipped_double_q_target(
-                rewards,
-                terminated,
-                self.q_values(next_x, next_a, target=True),
-                cfg.gamma,
+                mb.rewards,
+                mb.terminated,
+                self.q_values(mb.next_x, next_a, target=True),
+                self.config.gamma,
                 next_log_prob,
                 alpha,
             )
-        q = self.q_values(x, actions)
-        loss_critic = critic_loss(q, targets)
+        q = self.q_values(mb.x, mb.actions)
+        return critic_loss(q, targets), q
+
+    def _gradient_step(self, mb: Minibatch) -> dict[str, float]:
+        cfg, actor, x = self.config, self.actor, mb.x
+        pi, log_prob = actor.sample(x, self.generator)
+        alpha = self.log_alpha.detach().exp()
+        objective = self.objective or SAC.td_objective
+        loss_critic, q = objective(self, mb, alpha)
         q_pi = self.q_values(x, pi, frozen=True).min(0).values
         loss_actor = (alpha * log_prob - q_pi).mean()
         loss = loss_critic + loss_actor

@@ -23,8 +23,10 @@ import torch
 from torch import nn
 
 from apprentice.config import check_fields
+from apprentice.errors import UserError
 from apprentice.registry import register
 from apprentice.rl.offpolicy import (
+    Minibatch,
     OffPolicyActorCritic,
     OffPolicyConfig,
     clipped_double_q_target,
@@ -82,15 +84,17 @@ class TD3(OffPolicyActorCritic):
         noise = torch.randn(mu.shape, generator=self.actor.generator) * self.config.action_noise
         return (mu + noise).clamp(-1.0, 1.0)
 
-    def _gradient_step(
-        self,
-        x: torch.Tensor,
-        actions: torch.Tensor,
-        rewards: torch.Tensor,
-        terminated: torch.Tensor,
-        next_x: torch.Tensor,
-    ) -> dict[str, float]:
+    def _gradient_step(self, mb: Minibatch) -> dict[str, float]:
         cfg, actor = self.config, self.actor
+        x, actions, rewards, terminated, next_x = (
+            mb.x,
+            mb.actions,
+            mb.rewards,
+            mb.terminated,
+            mb.next_x,
+        )
+        if self.objective is not None:
+            raise UserError("TD3 has no soft value for a replaced critic objective; use SAC")
         with torch.no_grad():
             mu_next = torch.tanh(self.actor_target(next_x))
             noise = torch.randn(mu_next.shape, generator=self.generator) * cfg.target_policy_noise
