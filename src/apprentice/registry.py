@@ -100,6 +100,8 @@ class Trained:
     """The algorithm's own figures for ``train.json`` (JSON-serialisable)."""
     curve: Curve | None = None
     """A per-iteration figure to draw (EVD, margin, fitness, feature gap)."""
+    start_policy: Policy | None = None
+    """The policy the training started from (a BC warm start), evaluated beside the final one."""
     reward_map: np.ndarray | None = None
     """Per-state learned reward on a grid world, drawn with the true one as ``reward.png``."""
 
@@ -120,8 +122,8 @@ class Algorithm:
     dynamics, the demonstrations lack features, ...), raised before anything is written."""
     needs_expert: bool = False
     """It asks an expert to label the states its learner visits (DAgger's rounds)."""
-    learner: Callable[[Any, int, Any], Learner] | None = None
-    """``learner(config, seed, observation_space)``: the RL learner it drives, which the run
+    learner: Callable[[Any, int, Any, Any], Learner] | None = None
+    """``learner(config, seed, observation_space, action_space)``: the RL learner it drives, which the run
     builds (so that ``--set learner.FIELD=V`` can change it) and hands over in ``task.learner``;
     None: it drives none."""
     learner_steps: int | None = None
@@ -157,7 +159,7 @@ def register(
     summary: str,
     check: Callable[[Any, str, Dataset], None] | None = None,
     needs_expert: bool = False,
-    learner: Callable[[Any, int, Any], Learner] | None = None,
+    learner: Callable[[Any, int, Any, Any], Learner] | None = None,
     learner_steps: int | None = None,
     resumable: bool = False,
     on_policy: bool = False,

@@ -9,7 +9,7 @@ import torch
 
 from apprentice.data import Dataset, collect
 from apprentice.errors import UserError
-from apprentice.eval import References, evaluate
+from apprentice.eval import References, evaluate, normalized_score
 from apprentice.experts import scripted_expert
 from apprentice.il import BCConfig
 from apprentice.il.bc import warm_start
@@ -139,3 +139,21 @@ def test_an_env_that_does_not_fit_the_demonstrations_is_a_user_error() -> None:
     demos = _demos(scripted_expert("cartpole"))
     with pytest.raises(UserError, match="does not match the demonstrations"):
         gail("Acrobot-v1", demos, 1024, GAILConfig(), seed=0, progress=False)
+
+
+def test_gail_learns_fixed_horizon_cartpole_from_one_demonstration() -> None:
+    """Without episode ends to lean on (the seals benchmark's point), the discriminator must.
+
+    Every episode lasts 500 steps; dropping the pole only freezes the observation. A replay
+    that forgot the states the learner left behind rewarded them again (2 of 3 seeds reached
+    500 with 4096 rows, 3 of 3 with the default 65536 and its 0.9 share).
+    """
+    env_id = "apprentice/FixedHorizonCartPole-v1"
+    env = gym.make_vec(env_id, num_envs=1)
+    demos = Dataset.from_trajectories(
+        collect(scripted_expert("cartpole"), env, n_episodes=1, seed=0, deterministic=True),
+        env=env,
+    )
+    policy = gail(env_id, demos, 200_000, seed=0, progress=False).policy
+    result = evaluate(policy, gym.make_vec(env_id, num_envs=10), 10, seed=100, deterministic=True)
+    assert normalized_score(result.mean_return, References(random=22.0, expert=500.0)) >= 0.9

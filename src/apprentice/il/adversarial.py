@@ -57,6 +57,8 @@ from apprentice.rewards.learned import LearnedReward
 from apprentice.rl.common import check_spaces
 from apprentice.rl.learner import Callback, Learner
 
+REPLAY_BYTES = 1 << 30
+"""At most this many bytes of generator rows in the discriminator's replay (images)."""
 DEFAULT_STEPS = 300_000
 """Generator env steps of a run when none are given."""
 
@@ -89,9 +91,19 @@ class AdversarialConfig:
     activation: str = "tanh"
     """Their activation."""
 
-    replay_size: int = 4096
+    replay_size: int = 65_536
     """Generator transitions kept from earlier rollouts for the discriminator (0: this one's);
-    the Duckietown thesis's replay buffer. It steadies the game once the learner looks like the expert."""
+    the Duckietown thesis's replay buffer. A discriminator that sees only the latest rollouts
+    forgets the states the learner left behind, and rewards them again: on fixed-horizon
+    CartPole the learner then learns to drop the pole on the side it has not visited for a
+    while (1 demonstration, 200k steps: 2 of 3 seeds at 500 with 4096, 3 of 3 with 65536).
+    Image rows are capped at :data:`REPLAY_BYTES` in all."""
+
+    replay_fraction: float = 0.9
+    """Share of each discriminator step's generator rows drawn from the replay (the rest from
+    the latest rollout, so that the discriminator keeps up with the learner: drawn in
+    proportion, 1024 of 65536 rows, CartPole-v1 from one demonstration reached 0.72
+    normalized after 50k steps, 3 seeds; with 0.9, 0.98)."""
 
     state_only: bool = False
     """Read states without actions (what this means is the algorithm's; see its docs)."""
@@ -138,16 +150,31 @@ class AdversarialConfig:
                 "absorbing_learning_rate",
             ),
             nonnegative=("replay_size",),
+            unit=("replay_fraction",),
         )
         if self.entropy_weight is not None and self.entropy_weight < 0:
             raise UserError(f"{name}.entropy_weight must be >= 0, got {self.entropy_weight}")
+
+
+def distinct_observations(demos: Dataset) -> np.ndarray:
+    """The demonstrations' observations, each distinct one once: what they are standardised by.
+
+    An episode that sits in an absorbing state until its time limit (a fixed-horizon task's,
+    :mod:`apprentice.envs.fixed_horizon`) repeats one observation hundreds of times; counted
+    every time, it would shrink the statistics to that state and push every other state
+    against the clip. Observations that never repeat (most tasks') are all kept, in order.
+    """
+    obs = demos.transitions().obs
+    flat = obs.reshape(len(obs), -1)
+    _, first = np.unique(flat, axis=0, return_index=True)
+    return obs[np.sort(first)]
 
 
 def _take(rows: Rows, index: torch.Tensor | slice) -> Rows:
     return {k: v[index] for k, v in rows.items()}
 
 
-def _cat(a: Rows, b: Rows | None) -> Rows:
+def _cat(a: Rows, b: Rows | None = None) -> Rows:
     return a if b is None else {k: torch.cat([v, b[k]]) for k, v in a.items()}
 
 
@@ -157,7 +184,10 @@ def _sample(rows: Rows, n: int, generator: torch.Generator) -> torch.Tensor:
 
 
 def build_generator(
-    config: AdversarialConfig, seed: int, observation_space: gym.Space[Any] | None = None
+    config: AdversarialConfig,
+    seed: int,
+    observation_space: gym.Space[Any] | None = None,
+    action_space: gym.Space[Any] | None = None,
 ) -> Learner:
     """The learner ``config.generator`` names, with its defaults.
 
@@ -185,6 +215,8 @@ class AdversarialResult:
     """The learned reward (see :meth:`Adversarial.learned_reward`)."""
     env_steps: int
     train_s: float
+    start_policy: Policy | None = None
+    """The BC warm start's policy before adversarial training (with ``bc``; else None)."""
 
 
 class Adversarial(ABC):
@@ -245,6 +277,8 @@ class Adversarial(ABC):
         self._optimizer = torch.optim.Adam(groups, self.config.disc_learning_rate)
         self._generator = torch.Generator().manual_seed(seed)
         self._replay: Rows | None = None
+        self.start_policy: Policy | None = None
+        """The BC warm start's policy, as it was before adversarial training (with ``bc``)."""
         self.metrics: dict[str, float] = {}
         """The last discriminator update's loss and accuracies."""
 
@@ -265,7 +299,7 @@ class Adversarial(ABC):
             seed=seed,
         )
         if cfg.normalize_obs:
-            net.set_normalization(self.demos.transitions().obs)
+            net.set_normalization(distinct_observations(self.demos))
         return net
 
     def _encode(
@@ -331,23 +365,34 @@ class Adversarial(ABC):
         cfg = self.config
         with torch.no_grad():
             rows = self._rows(obs, actions, next_obs, terminated)
-        pool = _cat(rows, self._replay)
         self.module.train()
         with torch.enable_grad():
             for _ in range(cfg.disc_updates):
-                self._step(pool)
+                self._step(rows, self._replay)
         self.module.eval()
         if cfg.replay_size:
-            self._replay = _take(pool, slice(0, cfg.replay_size))
+            pool = _cat(rows, self._replay)
+            self._replay = _take(pool, slice(0, self._replay_limit(pool)))
         with torch.no_grad():
             rewards = self._rewards(_take(rows, slice(0, len(obs))))
         return rewards.numpy()
 
-    def _step(self, pool: Rows) -> None:
+    def _replay_limit(self, rows: Rows) -> int:
+        """Rows the replay keeps: ``replay_size``, fewer where they would pass :data:`REPLAY_BYTES`."""
+        row_bytes = sum(v[:1].numel() * v.element_size() for v in rows.values())
+        return max(1, min(self.config.replay_size, REPLAY_BYTES // max(1, row_bytes)))
+
+    def _step(self, current: Rows, replay: Rows | None = None) -> None:
+        """One discriminator step: expert rows against ``current`` and ``replay`` rows.
+
+        ``replay_fraction`` of the learner's rows come from ``replay`` (when it holds any).
+        """
         cfg, g = self.config, self._generator
         n = cfg.disc_batch_size
         expert = _take(self._expert, _sample(self._expert, n, g))
-        learner = _take(pool, _sample(pool, n, g))
+        n_old = 0 if replay is None else round(cfg.replay_fraction * n)
+        parts = [(current, n - n_old), (replay, n_old)]
+        learner = _cat(*[_take(r, _sample(r, k, g)) for r, k in parts if r is not None and k])
         loss, self.metrics = self._loss(expert, learner)
         self._optimizer.zero_grad(set_to_none=True)
         loss.backward()  # type: ignore[no-untyped-call]
@@ -384,12 +429,14 @@ class Adversarial(ABC):
                 f"{type(self).__name__}: the env does not match the demonstrations: {exc}"
             ) from exc
         if first and self.config.normalize_obs and getattr(learner, "obs_rms", None) is not None:
-            obs = self.demos.transitions().obs.reshape(self.demos.n_steps, -1).astype(np.float64)
+            obs = distinct_observations(self.demos)
+            obs = obs.reshape(len(obs), -1).astype(np.float64)
             learner.fix_obs_normalization(obs.mean(0), obs.var(0))  # type: ignore[attr-defined]
         if first and self.config.bc is not None:
             warm_start(
                 learner.policy, self.demos, self.config.bc, seed=self.seed, who=type(self).__name__
             )
+            self.start_policy = learner.policy.copy()  # type: ignore[attr-defined]
 
         def with_disc_metrics(lrn: Learner, metrics: dict[str, float]) -> bool | None:
             metrics.update(self.metrics)
@@ -431,6 +478,7 @@ class Adversarial(ABC):
             reward=run.learned_reward(),
             env_steps=run.learner.env_steps,
             train_s=time.perf_counter() - start,
+            start_policy=run.start_policy,
         )
 
 
@@ -470,6 +518,7 @@ def _trainer(cls: type[Adversarial]) -> Callable[[AdversarialConfig, Task], Trai
             policy=result.policy,
             reward=result.reward,
             env_steps=result.env_steps,
+            start_policy=result.start_policy,
             figures={"learner": {"algo": learner.algo, **dataclasses.asdict(learner.config)}},
             headline=f"{result.env_steps} env steps",
         )

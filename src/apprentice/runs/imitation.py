@@ -108,12 +108,13 @@ def build_learner(
     *,
     seed: int,
     observation_space: Any,
+    action_space: Any = None,
     preset: str | None = None,
 ) -> Learner | None:
     """The RL learner ``algorithm`` drives (None if none), with the ``learner.*`` items set."""
     if algorithm.learner is None:
         return None
-    learner = algorithm.learner(config, seed, observation_space)
+    learner = algorithm.learner(config, seed, observation_space, action_space)
     items = [*_preset(algorithm, preset), *overrides]
     mine = [i.strip()[len(LEARNER) :] for i in items if i.strip().startswith(LEARNER)]
     if mine:
@@ -205,6 +206,7 @@ def train_imitation(
         args.overrides,
         seed=seed,
         observation_space=meta.observation_space,
+        action_space=meta.action_space,
         preset=args.preset,
     )
     eval_env = make_vec(env_id, min(8, eval_episodes))
@@ -229,6 +231,11 @@ def train_imitation(
         evaluation = final_evaluation(
             trained.policy, eval_env, eval_episodes, seed=seed + 1, expert=scorer, progress=progress
         )
+        start_eval = None
+        if trained.start_policy is not None:
+            start_eval = final_evaluation(
+                trained.start_policy, eval_env, eval_episodes, seed=seed + 1, expert=scorer
+            )
     finally:
         eval_env.close()
     result = RunResult(
@@ -247,6 +254,7 @@ def train_imitation(
         demos={"path": str(args.demos), **dataset.fingerprint()},
         expert=spec,
         log_dir=str(log_dir),
+        start_eval=start_eval,
     )
     folder.write_json("train.json", result.to_dict())
     return result

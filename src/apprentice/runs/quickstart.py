@@ -192,7 +192,12 @@ def _imitators(
         given = {"rounds": config.rounds, "n_envs": config.n_envs} if algorithm.needs_expert else {}
         settings_ = settings(algorithm, [f"{k}={v}" for k, v in given.items() if k in own])
         learner = build_learner(
-            algorithm, settings_, (), seed=config.seed, observation_space=meta.observation_space
+            algorithm,
+            settings_,
+            (),
+            seed=config.seed,
+            observation_space=meta.observation_space,
+            action_space=meta.action_space,
         )
         task = Task(
             env_id=config.env_id,

@@ -58,6 +58,8 @@ class RunResult:
     """The expert that labeled states or set the normalized score."""
     log_dir: str | None = None
     """The TensorBoard folder of the run."""
+    start_eval: Evaluation | None = None
+    """The policy the training started from (a BC warm start), evaluated as the final one."""
 
     def to_dict(self) -> dict[str, Any]:
         """A JSON-serialisable dict."""
@@ -68,6 +70,10 @@ class RunResult:
         ev = self.eval
         norm = "" if ev.normalized is None else f", normalized {ev.normalized:.3f}"
         reward = "" if self.reward is None else f"; reward in {self.reward}"
+        start = self.start_eval
+        if start is not None:
+            was = "" if start.normalized is None else f", normalized {start.normalized:.3f}"
+            reward += f"; its BC start scored {start.mean_return:.2f}{was}"
         return (
             f"{self.algo} on {self.env_id}: {self.headline} in {self.train_s:.1f} s; mean "
             f"return {ev.mean_return:.2f} ± {ev.std_return:.2f} over {ev.episodes} episodes"
