@@ -142,3 +142,47 @@ class ImageEnv(gym.Env):
         self.t += 1
         reward = float(int(action) == int(self.bright))
         return self._obs(), reward, self.t >= self.horizon, False, {}
+
+
+class HomingEnv(gym.Env):
+    """Move a point on a line to the origin: the smallest task that imitation must learn.
+
+    The position starts uniformly in ``[-1, 1]``; each step moves it by ``0.25 * a`` with ``a``
+    in {-1, 0, 1} (Discrete(3): 0, 1, 2) or, with ``continuous``, in ``[-1, 1]``; the reward is
+    ``-|x|`` after the move. Episodes last ``horizon`` steps (truncated; nothing terminates).
+    """
+
+    metadata = {"render_modes": []}  # noqa: RUF012
+
+    def __init__(self, continuous: bool = False, horizon: int = 16):
+        self.continuous, self.horizon = continuous, horizon
+        self.observation_space = spaces.Box(-4, 4, shape=(1,), dtype=np.float32)
+        self.action_space = (
+            spaces.Box(-1, 1, shape=(1,), dtype=np.float32) if continuous else spaces.Discrete(3)
+        )
+        self.x, self.t = 0.0, 0
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        self.x, self.t = float(self.np_random.uniform(-1, 1)), 0
+        return np.array([self.x], dtype=np.float32), {}
+
+    def step(self, action):
+        move = float(np.clip(action, -1, 1)[0]) if self.continuous else int(action) - 1
+        self.x = float(np.clip(self.x + 0.25 * move, -4, 4))
+        self.t += 1
+        obs = np.array([self.x], dtype=np.float32)
+        return obs, -abs(self.x), False, self.t >= self.horizon, {}
+
+
+class HomingExpert:
+    """Steps towards the origin of :class:`HomingEnv` (and stays once there)."""
+
+    def __init__(self, continuous: bool = False):
+        self.continuous = continuous
+
+    def act(self, obs: np.ndarray, deterministic: bool = True) -> np.ndarray:
+        x = np.asarray(obs)[:, 0]
+        if self.continuous:
+            return np.clip(-x / 0.25, -1, 1).astype(np.float32)[:, None]
+        return np.where(x > 0.125, 0, np.where(x < -0.125, 2, 1))

@@ -62,7 +62,9 @@ def _panel(text: str, title: str) -> list[str]:
 
 def test_train_help_lists_commands_by_kind(tmp_path: Path) -> None:
     proc = ok(run_cli("train", "--help", cwd=tmp_path))
-    assert _panel(proc.stdout, "Imitation") == ["airl", "bc", "dagger", "gail", "smile"]
+    assert _panel(proc.stdout, "Imitation") == [
+        *("airl", "bc", "dac", "dagger", "gail", "iq-learn", "smile", "sqil")
+    ]
     assert _panel(proc.stdout, "Reward learning") == [
         *("apprenticeship", "deep-maxent", "feature-maxent", "gcl", "maxent", "neat-irl")
     ]
@@ -408,7 +410,7 @@ USER_ERRORS = {
         ["bc", "CartPole-v1", "--demos", "DEMOS", "--set", "loss=mse"],
         ["loss", "mse", "Discrete"],
     ),
-    "unknown algorithm for config": (["config", "sqil"], ["sqil", "bc, dagger"]),
+    "unknown algorithm for config": (["config", "vail"], ["vail", "bc, dac, dagger"]),
     "resume on gail": (
         ["gail", "CartPole-v1", "--demos", "DEMOS", "--resume"],
         ["--resume", "train gail --help"],
@@ -416,7 +418,7 @@ USER_ERRORS = {
     "steps on bc": (["bc", "CartPole-v1", "--demos", "DEMOS", "--steps", "5"], ["--steps"]),
     "learner field on bc": (
         ["bc", "CartPole-v1", "--demos", "DEMOS", "--set", "learner.n_envs=2"],
-        ["learner", "airl, gail and gcl"],
+        ["learner", "airl, dac, gail, gcl, iq-learn and sqil"],
     ),
     "unknown learner field": (
         ["gail", "CartPole-v1", "--demos", "DEMOS", "--set", "learner.nosuch=2"],
@@ -468,6 +470,8 @@ def test_train_adversarial_saves_policy_and_reward(algo: str, demos: Path, workd
     summary = read_json(out / "train.json")
     assert summary["env_steps"] == 1024 and summary["figures"]["learner"]["n_envs"] == 4
     assert summary["config"]["bc"]["epochs"] == 3
+    assert summary["start_eval"]["episodes"] == 2  # the BC start, scored as the final policy
+    assert "its BC start scored" in proc.stdout
     assert summary["figures"]["learner"]["normalize_obs"] is True  # the built generator's default
     assert summary["eval"]["normalized"] is not None  # the dataset names its expert
     assert {p.name for p in out.iterdir()} == {
@@ -537,3 +541,41 @@ def test_expert_train_on_a_learned_reward(demos: Path, workdir: Path) -> None:
         )
     )
     assert "not a learned reward" in line
+
+
+# --- dac, sqil and iq-learn ------------------------------------------------------------------
+
+OFF_POLICY_BUDGET = (
+    *("--steps", "600", "--set", "learner.learning_starts=100"),
+    *("--set", "learner.hidden_sizes=32,32", "--set", "checkpoint_every=256"),
+    *("--eval-episodes", "2", "-q"),
+)
+
+
+@pytest.mark.parametrize("algo", ["dac", "iq-learn"])
+def test_train_off_policy_saves_policy_reward_and_a_checkpoint_that_resumes(
+    algo: str, demos: Path, workdir: Path
+) -> None:
+    from apprentice import load_policy
+    from apprentice.rewards import load_reward
+
+    out = workdir / algo
+    proc = ok(
+        train(algo, workdir, "CartPole-v1", "--demos", demos, "--out", out, *OFF_POLICY_BUDGET)
+    )
+    assert proc.stdout.startswith(f"{algo} on CartPole-v1: 1500 demonstrated steps, ")
+    summary = read_json(out / "train.json")
+    assert summary["figures"]["learner"]["algo"] == "dqn"  # auto: Discrete actions
+    assert summary["figures"]["learner"]["hidden_sizes"] == [32, 32]
+    assert summary["env_steps"] >= 600
+    assert (out / "rounds" / "checkpoint" / "learner" / "learner.json").is_file()
+    reward = load_reward(out / "reward")
+    obs = cartpole_obs()
+    values = reward(obs, np.zeros(len(obs), np.int64), obs, np.zeros(len(obs), bool))
+    assert values.shape == (len(obs),) and np.isfinite(values).all()
+    assert load_policy(out / "policy").act(obs).shape == (len(obs),)
+    (out / "train.json").unlink()  # as if the run had been stopped after its last checkpoint
+    shutil.rmtree(out / "policy")
+    again = ok(train(algo, workdir, "CartPole-v1", "--out", out, "--resume", "-q"))
+    assert again.stdout.startswith(f"{algo} on CartPole-v1")
+    assert read_json(out / "train.json")["env_steps"] == summary["env_steps"]  # same end

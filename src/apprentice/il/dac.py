@@ -1,0 +1,194 @@
+"""DAC (Kostrikov et al. 2019, "Discriminator-Actor-Critic"): adversarial imitation, off-policy.
+
+GAIL's discriminator (:class:`~apprentice.il.gail.GAIL`: ``z(s, a)``, the absorbing state after
+each episode's end, the gradient penalty) rewards an off-policy learner: SAC or TD3 for Box
+actions, DQN for Discrete ones (``generator=auto`` takes SAC or DQN). What changes with the
+learner:
+
+- the discriminator trains on the learner's *replay buffer* against the demonstrations,
+  ``disc_ratio`` Adam steps per env step, after each of the learner's updates;
+- every minibatch the learner replays is rewarded by the *current* discriminator
+  (:mod:`apprentice.rl.replay` relabels it), not by the one that saw it collected;
+- the reward is DAC's ``log D - log(1 - D) = z`` (``reward=logit``), measured from the absorbing
+  state's: ``r = z - z_abs``. An episode's end is worth ``z_abs / (1 - gamma)`` in DAC's
+  formulation, whose learner bootstraps through absorbing transitions; subtracting ``z_abs`` from
+  every reward moves every value by the same constant, so a learner that values a terminal state
+  at 0 (all of ours) learns the same policy without absorbing transitions in its replay;
+- the gradient penalty (weight 10, the paper's) is on by default: with off-policy replay, a
+  discriminator that separates perfectly gives rewards with no slope to follow.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any, ClassVar
+
+import numpy as np
+import torch
+
+from apprentice.config import check_fields
+from apprentice.data.dataset import Dataset
+from apprentice.errors import UserError
+from apprentice.il.adversarial import _take
+from apprentice.il.gail import GAIL, GAILConfig
+from apprentice.il.offpolicy import OffPolicyImitation, OffPolicyImitationConfig, register_offpolicy
+from apprentice.rewards.discriminator import REWARD_FORMS
+from apprentice.rewards.learned import LearnedReward
+from apprentice.rl.common import RewardFn
+from apprentice.rl.learner import (
+    Learner,
+    generator_tensor,
+    load_optimizer_tensors,
+    optimizer_tensors,
+)
+
+_SHARED = (
+    "reward",
+    "disc_batch_size",
+    "disc_learning_rate",
+    "hidden_sizes",
+    "activation",
+    "normalize_obs",
+    "absorbing",
+    "absorbing_learning_rate",
+    "gradient_penalty",
+)
+"""The fields DAC hands to its GAIL discriminator."""
+
+
+@dataclass(frozen=True, kw_only=True)
+class DACConfig(OffPolicyImitationConfig):
+    """DAC settings; the discriminator's are GAIL's (:class:`~apprentice.il.gail.GAILConfig`)."""
+
+    algo: ClassVar[str] = "dac"
+    generators: ClassVar[tuple[str, ...]] = ("sac", "td3", "dqn")
+    learner_settings: ClassVar[dict[str, dict[str, Any]]] = {}
+    """A built learner keeps its defaults (DQN's learned CartPole-v1 from one demonstration:
+    1.00 normalized after 50k env steps)."""
+
+    demo_fraction: float = 0.0
+    """Unused by DAC: its learner replays its own transitions only."""
+    reward: str = "logit"
+    """Reward form of the discriminator's logit (DAC's ``log D - log(1 - D)``)."""
+    disc_ratio: float = 0.125
+    """Discriminator Adam steps per env step."""
+    disc_batch_size: int = 256
+    """Expert and replayed transitions per discriminator step (each)."""
+    disc_learning_rate: float = 1e-3
+    """Discriminator Adam step size."""
+    hidden_sizes: tuple[int, ...] = (64, 64)
+    """Hidden widths of the discriminator's MLP."""
+    activation: str = "tanh"
+    """Its activation."""
+    normalize_obs: bool = True
+    """Standardise the discriminator's vector observations by the demonstrations' statistics."""
+    absorbing: bool = True
+    """Score the absorbing state after an episode's end and measure rewards from it."""
+    absorbing_learning_rate: float = 0.1
+    """Adam step size of the absorbing state's logit."""
+    gradient_penalty: float = 10.0
+    """Weight of the gradient penalty on the discriminator (the DAC paper's 10)."""
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        check_fields(self, positive=("disc_ratio",))
+        if self.reward not in REWARD_FORMS:
+            raise UserError(
+                f"DACConfig.reward: {self.reward!r} is not one of {', '.join(REWARD_FORMS)}"
+            )
+        self.discriminator()  # GAIL's checks of the shared fields
+
+    def discriminator(self) -> GAILConfig:
+        """The GAIL settings of the discriminator."""
+        return GAILConfig(**{name: getattr(self, name) for name in _SHARED})
+
+
+class DAC(OffPolicyImitation):
+    """Discriminator-actor-critic on ``demos`` (see the module docs)."""
+
+    config_class = DACConfig
+    config: DACConfig
+    name = "dac"
+
+    def __init__(
+        self,
+        demos: Dataset,
+        config: OffPolicyImitationConfig | None = None,
+        *,
+        learner: Learner | None = None,
+        seed: int = 0,
+    ) -> None:
+        super().__init__(demos, config, learner=learner, seed=seed)
+        self.adversary = GAIL(demos, self.config.discriminator(), learner=self.learner, seed=seed)
+        """The discriminator, its absorbing state and its optimizer (GAIL's)."""
+        self.disc_steps = 0
+        """Discriminator steps taken."""
+
+    def install(self) -> None:
+        """Nothing: the learner replays its own buffer, relabelled by :meth:`reward_fn`."""
+
+    def score(
+        self, obs: np.ndarray, actions: np.ndarray, next_obs: np.ndarray, terminated: np.ndarray
+    ) -> np.ndarray:
+        """The current discriminator's rewards of a batch, ``form(z) - form(z_abs)``."""
+        adv = self.adversary
+        with torch.no_grad():
+            rows = adv._rows(obs, actions, next_obs, np.zeros(len(obs), bool))
+            out: np.ndarray = adv._rewards(_take(rows, slice(0, len(obs)))).numpy()
+        return out
+
+    def reward_fn(self) -> RewardFn:
+        """:meth:`score`."""
+        return self.score
+
+    def after_update(self, learner: Learner, metrics: dict[str, float]) -> None:
+        """The discriminator steps ``disc_ratio`` owes, on replayed against demonstrated rows."""
+        adv, cfg = self.adversary, self.config
+        due = math.floor(cfg.disc_ratio * learner.env_steps + 1e-9) - self.disc_steps
+        buffer = learner.buffer  # type: ignore[attr-defined]
+        if due <= 0 or buffer.size == 0:
+            return
+        adv.module.train()
+        with torch.enable_grad():
+            for _ in range(due):
+                mb = buffer.sample(cfg.disc_batch_size, adv._generator)
+                with torch.no_grad():
+                    rows = adv._rows(mb["obs"], mb["actions"], mb["next_obs"], mb["terminated"])
+                adv._step(rows)
+        adv.module.eval()
+        self.disc_steps += due
+        metrics.update(adv.metrics)
+
+    def learned_reward(self) -> LearnedReward:
+        """The discriminator's reward, measured from the absorbing state's (as GAIL's)."""
+        return self.adversary.learned_reward()
+
+    def extra_state(self) -> tuple[dict[str, torch.Tensor], dict[str, Any]]:
+        """The discriminator, its absorbing logit, optimizer and generator; the step count."""
+        adv = self.adversary
+        tensors = {f"disc.{k}": v for k, v in adv.module.state_dict().items()}
+        tensors["z_abs"] = adv.z_abs.detach().clone()
+        tensors.update(optimizer_tensors(adv._optimizer, "disc_optimizer"))
+        tensors["generator.disc"] = generator_tensor(adv._generator)
+        return tensors, {"disc_steps": self.disc_steps}
+
+    def load_extra_state(self, tensors: dict[str, torch.Tensor], state: dict[str, Any]) -> None:
+        """Restore :meth:`extra_state`."""
+        adv = self.adversary
+        adv.module.load_state_dict(
+            {k[len("disc.") :]: v for k, v in tensors.items() if k.startswith("disc.")}
+        )
+        with torch.no_grad():
+            adv.z_abs.copy_(tensors["z_abs"])
+        load_optimizer_tensors(adv._optimizer, tensors, "disc_optimizer")
+        adv._generator.set_state(tensors["generator.disc"])
+        self.disc_steps = int(state["disc_steps"])
+
+
+register_offpolicy(
+    DAC,
+    "DAC (Kostrikov et al. 2019): GAIL's discriminator, with absorbing states and a gradient "
+    "penalty, rewarding an off-policy learner (SAC for Box actions, DQN for Discrete) from its "
+    "relabelled replay; the reward lands in OUT/reward.",
+)

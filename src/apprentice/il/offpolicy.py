@@ -1,0 +1,573 @@
+"""Imitation on off-policy learners: SQIL and IQ-Learn (DAC, adversarial, is :mod:`apprentice.il.dac`).
+
+Both put the demonstrations into the learner's minibatches (:class:`~apprentice.rl.replay.
+MixedReplay`: ``demo_fraction`` of every minibatch is demonstrated transitions, the rest the
+learner's own replay) and change what the learner fits:
+
+- **SQIL** (Reddy, Dragan & Levine 2020, "soft Q imitation learning"): rewards are constants,
+  1 for every demonstrated transition and 0 for every one of the learner's; the learner is an
+  ordinary DQN (Discrete actions) or SAC / TD3 (Box) on those labels.
+- **IQ-Learn** (Garg et al. 2021, "inverse soft-Q learning"): no reward and no discriminator;
+  the learner's critic ``Q`` is fitted to the inverse soft-Q objective (:func:`iq_loss`) with
+  the chi-square regulariser, and the reward it implies is read back from it:
+  ``r(s, a) = Q(s, a) - gamma (1 - terminated) V(s')``, where ``V`` is the soft value
+  (``T logsumexp(Q / T)`` over Discrete actions with temperature ``T``; ``E_a~pi[min_i Q_i(s, a)
+  - alpha log pi(a|s)]`` with SAC's actor for Box actions). The exported reward is a network
+  fitted to that ``r`` on demonstrated and replayed transitions, so it loads and runs without
+  the learner (``apprentice expert train ENV --reward OUT/reward``).
+
+Learners: ``generator=auto`` takes DQN for Discrete actions and SAC for Box ones (their
+defaults); SQIL also runs on TD3. IQ-Learn's Discrete learner acts epsilon-greedily as DQN does
+(the objective is off-policy; the original samples the soft-max policy).
+
+A run saves a checkpoint (:meth:`OffPolicyImitation.save`) that :meth:`OffPolicyImitation.load`
+continues exactly; ``apprentice train ... --resume`` does so from the last one.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import time
+from abc import abstractmethod
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, ClassVar
+
+import gymnasium as gym
+import numpy as np
+import torch
+from gymnasium import spaces
+from gymnasium.vector import VectorEnv
+
+from apprentice import registry
+from apprentice.config import check_fields
+from apprentice.data.dataset import Dataset
+from apprentice.envs import make_vec
+from apprentice.errors import UserError
+from apprentice.il.adversarial import distinct_observations
+from apprentice.nn.policy import Policy
+from apprentice.registry import Kind, Task, Trained, register
+from apprentice.rewards.discriminator import Discriminator
+from apprentice.rewards.learned import LearnedReward
+from apprentice.rl.common import RewardFn, check_spaces
+from apprentice.rl.dqn import DQN
+from apprentice.rl.learner import Callback, Learner, load_learner
+from apprentice.rl.offpolicy import Minibatch, OffPolicyActorCritic
+from apprentice.rl.replay import MixedReplay
+from apprentice.rl.sac import SAC
+
+DEFAULT_STEPS = 300_000
+"""Learner env steps of a run when none are given."""
+CHECKPOINT = "checkpoint"
+"""The folder under a run's rounds folder that holds its last checkpoint."""
+
+
+def pick_generator(name: str, action_space: gym.Space[Any] | None, allowed: tuple[str, ...]) -> str:
+    """The learner ``name`` names; ``auto``: DQN for Discrete actions, SAC for Box ones."""
+    if name == "auto":
+        if isinstance(action_space, spaces.Discrete):
+            name = "dqn"
+        elif isinstance(action_space, spaces.Box):
+            name = "sac"
+        else:
+            raise UserError(
+                f"off-policy imitation: {type(action_space).__name__} actions have no off-policy "
+                "learner here (Discrete: DQN; bounded Box: SAC or TD3)"
+            )
+    if name not in allowed:
+        raise UserError(f"generator {name!r} is not one of auto, {', '.join(allowed)}")
+    return name
+
+
+@dataclass(frozen=True, kw_only=True)
+class OffPolicyImitationConfig:
+    """Settings SQIL and IQ-Learn share; the learner's own are its config (``learner.*``)."""
+
+    kind: ClassVar[Kind] = "imitation"
+    generators: ClassVar[tuple[str, ...]] = ("dqn", "sac", "td3")
+    """The off-policy learners the algorithm runs on."""
+    learner_settings: ClassVar[dict[str, dict[str, Any]]] = {
+        "dqn": {"learning_rate": 1e-4, "gradient_steps": 64}
+    }
+    """What a built learner changes from its defaults: DQN's CartPole step size (2.3e-3)
+    diverges on SQIL's constant labels and IQ-Learn's objective (CartPole-v1 from 4
+    demonstrations, 100k steps: SQIL 0.03 normalized at 2.3e-3, 1.00 at 1e-4, which is
+    stable-baselines3's DQN default)."""
+
+    generator: str = "auto"
+    """The off-policy learner: auto (DQN for Discrete actions, SAC for Box ones) or one of
+    :attr:`generators`, with its defaults."""
+
+    demo_fraction: float = 0.5
+    """Share of every minibatch drawn from the demonstrations (the rest from the replay)."""
+
+    checkpoint_every: int = 50_000
+    """Env steps between the checkpoints a run saves (``--resume`` continues the last)."""
+
+    def __post_init__(self) -> None:
+        name = type(self).__name__
+        if self.generator not in ("auto", *self.generators):
+            raise UserError(
+                f"{name}.generator: {self.generator!r} is not one of auto, "
+                f"{', '.join(self.generators)}"
+            )
+        check_fields(self, unit=("demo_fraction",), positive=("checkpoint_every",))
+
+
+class OffPolicyImitation:
+    """An off-policy learner trained on demonstrations mixed into its replay (see the module).
+
+    Args:
+        demos: expert trajectories.
+        config: settings; the subclass's config defaults when None.
+        learner: the off-policy learner (DQN, SAC, TD3), untrained or to continue; built from
+            ``config.generator`` when None.
+        seed: seeds a built learner.
+    """
+
+    config_class: ClassVar[type[OffPolicyImitationConfig]] = OffPolicyImitationConfig
+
+    def __init__(
+        self,
+        demos: Dataset,
+        config: OffPolicyImitationConfig | None = None,
+        *,
+        learner: Learner | None = None,
+        seed: int = 0,
+    ) -> None:
+        self.config = config if config is not None else self.config_class()
+        if not isinstance(self.config, self.config_class):
+            raise UserError(
+                f"{type(self).__name__} takes a {self.config_class.__name__}, "
+                f"not a {type(self.config).__name__}"
+            )
+        if demos.n_steps == 0:
+            raise UserError(f"{type(self).__name__}: the demonstrations hold no steps")
+        self.demos, self.seed = demos, seed
+        meta = demos.metadata
+        self.learner = learner or self.build_learner(
+            self.config, seed, meta.observation_space, meta.action_space
+        )
+        allowed = self.config.generators
+        if self.learner.algo not in allowed:
+            raise UserError(
+                f"{type(self).__name__} runs on {', '.join(allowed)}, not {self.learner.algo}"
+            )
+        self._installed = False
+
+    @classmethod
+    def build_learner(
+        cls,
+        config: OffPolicyImitationConfig,
+        seed: int,
+        observation_space: gym.Space[Any] | None = None,
+        action_space: gym.Space[Any] | None = None,
+    ) -> Learner:
+        """The learner ``config.generator`` names (``auto``: by the action space), its defaults."""
+        name = pick_generator(config.generator, action_space, config.generators)
+        learner_cls = registry.learner(name)
+        settings = config.learner_settings.get(name, {})
+        return learner_cls(learner_cls.config_class(**settings), seed=seed)
+
+    # -- what each algorithm defines -----------------------------------------------------------
+    @abstractmethod
+    def install(self) -> None:
+        """Point the (set-up) learner's replay and objective at the demonstrations."""
+
+    def reward_fn(self) -> RewardFn | None:
+        """The reward the learner collects and replays with (None: the replay's labels)."""
+        return None
+
+    def after_update(self, learner: Learner, metrics: dict[str, float]) -> None:
+        """Called after each learner update (DAC trains its discriminator here)."""
+
+    def learned_reward(self) -> LearnedReward | None:
+        """The reward learned, if the algorithm has one."""
+        return None
+
+    def extra_state(self) -> tuple[dict[str, torch.Tensor], dict[str, Any]]:
+        """The algorithm's own state to checkpoint: tensors and JSON."""
+        return {}, {}
+
+    def load_extra_state(self, tensors: dict[str, torch.Tensor], state: dict[str, Any]) -> None:
+        """Restore :meth:`extra_state`."""
+
+    # -- the loop -------------------------------------------------------------------------------
+    def mixed_replay(self, labels: tuple[float, float] | None) -> MixedReplay:
+        """The learner's buffer with ``demo_fraction`` demonstrated rows in every minibatch."""
+        buffer = self.learner.buffer  # type: ignore[attr-defined]
+        return MixedReplay(buffer, self.demos.transitions(), self.config.demo_fraction, labels)
+
+    def setup(self, env: str | gym.Env[Any, Any] | VectorEnv) -> VectorEnv:
+        """Set the learner up on ``env`` (checked against the demonstrations) and install."""
+        vec = self.learner.setup(env)
+        meta = self.demos.metadata
+        try:
+            check_spaces(vec, meta.observation_space, meta.action_space)
+        except UserError as exc:
+            raise UserError(
+                f"{type(self).__name__}: the env does not match the demonstrations: {exc}"
+            ) from exc
+        if not self._installed:
+            self.install()
+            self._installed = True
+        return vec
+
+    def _callback(self, callback: Callback | None) -> Callback:
+        def after(learner: Learner, metrics: dict[str, float]) -> bool | None:
+            self.after_update(learner, metrics)
+            return None if callback is None else callback(learner, metrics)
+
+        return after
+
+    def learn(
+        self,
+        env: str | gym.Env[Any, Any] | VectorEnv,
+        total_steps: int,
+        *,
+        callback: Callback | None = None,
+        log_dir: str | None = None,
+        progress: bool = True,
+    ) -> Policy:
+        """Train the learner for ``total_steps`` more env steps; return its policy."""
+        vec = self.setup(env)
+        return self.learner.learn(
+            vec,
+            total_steps,
+            reward_fn=self.reward_fn(),
+            callback=self._callback(callback),
+            log_dir=log_dir,
+            progress=progress,
+        )
+
+    def resume(
+        self,
+        env: str | gym.Env[Any, Any] | VectorEnv,
+        *,
+        callback: Callback | None = None,
+        log_dir: str | None = None,
+        progress: bool = True,
+    ) -> Policy:
+        """Finish the ``learn`` call a checkpoint was saved in (see :meth:`Learner.resume`)."""
+        self.setup(env)
+        return self.learner.resume(
+            self.learner.env if self.learner.env is not None else env,
+            reward_fn=self.reward_fn(),
+            callback=self._callback(callback),
+            log_dir=log_dir,
+            progress=progress,
+        )
+
+    # -- checkpoints ----------------------------------------------------------------------------
+    def save(self, path: str | Path) -> Path:
+        """Write a checkpoint folder: the learner's checkpoint and the algorithm's own state."""
+        from safetensors.torch import save_file
+
+        folder = Path(path)
+        folder.mkdir(parents=True, exist_ok=True)
+        tensors, state = self.extra_state()
+        save_file(
+            {k: v.detach().contiguous().clone() for k, v in tensors.items()},
+            folder / "imitation.safetensors",
+        )
+        (folder / "imitation.json").write_text(json.dumps(state, indent=2) + "\n")
+        self.learner.save(folder / "learner", overwrite=True)  # written last: marks it whole
+        return folder
+
+    @classmethod
+    def load(
+        cls,
+        path: str | Path,
+        demos: Dataset,
+        config: OffPolicyImitationConfig | None = None,
+        *,
+        seed: int = 0,
+    ) -> OffPolicyImitation:
+        """A run continued from the checkpoint :meth:`save` wrote in ``path``."""
+        from safetensors.torch import load_file
+
+        folder = Path(path)
+        if not (folder / "learner").is_dir():
+            raise UserError(f"{folder}: not a checkpoint of {cls.__name__} (no learner/)")
+        run = cls(demos, config, learner=load_learner(folder / "learner"), seed=seed)
+        run.load_extra_state(
+            load_file(folder / "imitation.safetensors"),
+            json.loads((folder / "imitation.json").read_text()),
+        )
+        return run
+
+
+def iq_loss(
+    q: torch.Tensor,
+    v: torch.Tensor,
+    next_v: torch.Tensor,
+    terminated: torch.Tensor,
+    expert: torch.Tensor,
+    gamma: float,
+    chi2: float,
+) -> tuple[torch.Tensor, dict[str, float]]:
+    """IQ-Learn's inverse soft-Q objective with the chi-square regulariser, and its parts.
+
+    With ``y = gamma (1 - terminated) V(s')`` and the implied reward ``r = Q(s, a) - y``::
+
+        L = -mean_expert r + mean_all (V(s) - y) + 1 / (4 chi2) * mean_all r^2
+
+    (Garg et al. 2021, eq. 10 with the "value" form of the second term, over demonstrated and
+    replayed rows alike, and the chi-square divergence's regulariser on both.)
+    """
+    y = gamma * (1.0 - terminated.to(q.dtype)) * next_v
+    reward = q - y
+    expert_term = -reward[expert].mean()
+    value_term = (v - y).mean()
+    regulariser = reward.pow(2).mean() / (4.0 * chi2)
+    loss = expert_term + value_term + regulariser
+    return loss, {
+        "iq_expert_reward": float(-expert_term.detach()),
+        "iq_value": float(value_term.detach()),
+        "iq_chi2": float(regulariser.detach()),
+    }
+
+
+def soft_value(q_all: torch.Tensor, temperature: float) -> torch.Tensor:
+    """``T logsumexp(Q(s, .) / T)``: the soft value over Discrete actions."""
+    return temperature * torch.logsumexp(q_all / temperature, -1)
+
+
+@dataclass(frozen=True, kw_only=True)
+class SQILConfig(OffPolicyImitationConfig):
+    """SQIL settings."""
+
+    algo: ClassVar[str] = "sqil"
+
+
+class SQIL(OffPolicyImitation):
+    """Soft Q imitation learning: reward 1 for demonstrated transitions, 0 for the learner's."""
+
+    config_class = SQILConfig
+    name = "sqil"
+
+    def install(self) -> None:
+        """Demonstrated rows labelled 1 and replayed ones 0 in every minibatch."""
+        self.learner.replay = self.mixed_replay((0.0, 1.0))  # type: ignore[attr-defined]
+
+
+@dataclass(frozen=True, kw_only=True)
+class IQLearnConfig(OffPolicyImitationConfig):
+    """IQ-Learn settings."""
+
+    algo: ClassVar[str] = "iq-learn"
+    generators: ClassVar[tuple[str, ...]] = ("dqn", "sac")
+
+    chi2: float = 0.5
+    """The chi-square regulariser's ``alpha``: the objective adds ``mean r^2 / (4 alpha)``."""
+
+    temperature: float = 0.01
+    """Soft-value temperature ``T`` over Discrete actions (SAC's own ``alpha`` for Box)."""
+
+    reward_steps: int = 2000
+    """Adam steps fitting the exported reward network to the implied reward."""
+
+    reward_hidden_sizes: tuple[int, ...] = (64, 64)
+    """Hidden widths of that network."""
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        check_fields(self, positive=("chi2", "temperature"), nonnegative=("reward_steps",))
+
+
+class IQLearn(OffPolicyImitation):
+    """Inverse soft-Q learning on DQN (Discrete actions) or SAC (Box); see the module docs."""
+
+    config_class = IQLearnConfig
+    config: IQLearnConfig
+    name = "iq-learn"
+
+    def install(self) -> None:
+        """Demonstrations in every minibatch; the critic fitted to the inverse soft-Q objective."""
+        learner = self.learner
+        learner.replay = self.mixed_replay(None)  # type: ignore[attr-defined]
+        learner.objective = (  # type: ignore[attr-defined]
+            self.dqn_objective if isinstance(learner, DQN) else self.sac_objective
+        )
+
+    def dqn_objective(
+        self, learner: DQN, mb: dict[str, np.ndarray]
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """:func:`iq_loss` with the soft value over Discrete actions (online network both ends)."""
+        policy, cfg = learner.q_policy, self.config
+        q_all = policy.q_values(mb["obs"])
+        actions = torch.from_numpy(mb["actions"] - policy.start)
+        q = q_all.gather(1, actions[:, None])[:, 0]
+        next_v = soft_value(policy.q_values(mb["next_obs"]), cfg.temperature)
+        loss, self.metrics = iq_loss(
+            q,
+            soft_value(q_all, cfg.temperature),
+            next_v,
+            torch.from_numpy(mb["terminated"]),
+            torch.from_numpy(mb["expert"]),
+            learner.config.gamma,
+            cfg.chi2,
+        )
+        return loss, q
+
+    def _sac_values(
+        self, learner: OffPolicyActorCritic, x: torch.Tensor, alpha: torch.Tensor
+    ) -> torch.Tensor:
+        """``Q_i(s, a~pi) - alpha log pi(a|s)`` per critic, the actor held fixed: ``(2, batch)``."""
+        with torch.no_grad():
+            a, log_prob = learner.actor.sample(x, learner.generator)
+        return learner.q_values(x, a) - alpha * log_prob
+
+    def sac_objective(
+        self, learner: OffPolicyActorCritic, mb: Minibatch, alpha: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """:func:`iq_loss` on each critic, with SAC's soft value."""
+        if mb.expert is None:
+            raise UserError("IQ-Learn needs demonstrations mixed into the replay")
+        q = learner.q_values(mb.x, mb.actions)
+        v = self._sac_values(learner, mb.x, alpha)
+        next_v = self._sac_values(learner, mb.next_x, alpha)
+        total = torch.zeros(())
+        for i in range(len(q)):
+            loss, self.metrics = iq_loss(
+                q[i],
+                v[i],
+                next_v[i],
+                mb.terminated,
+                mb.expert,
+                learner.config.gamma,
+                self.config.chi2,
+            )
+            total = total + loss
+        return total, q
+
+    def implied_reward(
+        self, obs: np.ndarray, actions: np.ndarray, next_obs: np.ndarray, terminated: np.ndarray
+    ) -> torch.Tensor:
+        """``Q(s, a) - gamma (1 - terminated) V(s')`` of a batch (the critics' mean for SAC)."""
+        learner = self.learner
+        gamma = float(learner.config.gamma)
+        done = torch.from_numpy(np.asarray(terminated, dtype=np.float32))
+        with torch.no_grad():
+            if isinstance(learner, DQN):
+                policy = learner.q_policy
+                a = torch.from_numpy(np.asarray(actions) - policy.start).long()
+                q = policy.q_values(obs).gather(1, a[:, None])[:, 0]
+                next_v = soft_value(policy.q_values(next_obs), self.config.temperature)
+            else:
+                assert isinstance(learner, SAC)
+                actor, alpha = learner.actor, learner.log_alpha.detach().exp()
+                x, next_x = actor.encode(obs), actor.encode(next_obs)
+                q = learner.q_values(x, actor.to_unit(actions)).mean(0)
+                next_v = self._sac_values(learner, next_x, alpha).mean(0)
+        return q - gamma * (1 - done) * next_v
+
+    def learned_reward(self) -> LearnedReward:
+        """A network fitted to :meth:`implied_reward` on demonstrated and replayed transitions."""
+        cfg, meta = self.config, self.demos.metadata
+        net = Discriminator(
+            meta.observation_space,
+            meta.action_space,
+            reads="state-action",
+            hidden_sizes=cfg.reward_hidden_sizes,
+            activation="tanh",
+            seed=self.seed,
+        )
+        net.set_normalization(distinct_observations(self.demos))
+        generator = torch.Generator().manual_seed(self.seed)
+        replay = self.mixed_replay(None)
+        optimizer = torch.optim.Adam(net.parameters(), lr=1e-3)
+        for _ in range(cfg.reward_steps):
+            mb = replay.sample(256, generator)
+            target = self.implied_reward(mb["obs"], mb["actions"], mb["next_obs"], mb["terminated"])
+            loss = (net(mb["obs"], mb["actions"]) - target).pow(2).mean()
+            optimizer.zero_grad(set_to_none=True)
+            loss.backward()
+            optimizer.step()
+        return LearnedReward(net, form="logit", source=self.name)
+
+
+def offpolicy_trainer(
+    cls: type[OffPolicyImitation],
+) -> Callable[[OffPolicyImitationConfig, Task], Trained]:
+    """The run contract's ``make(config, task)`` for ``cls``: resumable from ``task.folder``."""
+
+    def train(config: OffPolicyImitationConfig, task: Task) -> Trained:
+        meta = task.demos.metadata
+        ckpt = None if task.folder is None else task.folder / CHECKPOINT
+        resuming = ckpt is not None and (ckpt / "learner").is_dir()
+        if resuming:
+            assert ckpt is not None
+            run = cls.load(ckpt, task.demos, config, seed=task.seed)
+        else:
+            learner = task.learner or cls.build_learner(
+                config, task.seed, meta.observation_space, meta.action_space
+            )
+            run = cls(task.demos, config, learner=learner, seed=task.seed)
+        log_dir = None if task.log is None or task.log.log_dir is None else str(task.log.log_dir)
+        env = make_vec(task.env_id, int(getattr(run.learner.config, "n_envs", 1)))
+        last = [run.learner.env_steps]
+
+        def checkpoint(learner: Learner, _: dict[str, float]) -> None:
+            if ckpt is not None and learner.env_steps - last[0] >= config.checkpoint_every:
+                run.save(ckpt)
+                last[0] = learner.env_steps
+
+        start = time.perf_counter()
+        try:
+            span = run.learner.span
+            if resuming and span is not None and run.learner.env_steps >= span[1]:
+                policy = run.learner.policy  # the last checkpoint was the end of the run
+            elif resuming and span is not None:
+                policy = run.resume(
+                    env, callback=checkpoint, log_dir=log_dir, progress=task.progress
+                )
+            else:
+                policy = run.learn(
+                    env,
+                    task.steps or DEFAULT_STEPS,
+                    callback=checkpoint,
+                    log_dir=log_dir,
+                    progress=task.progress,
+                )
+        finally:
+            env.close()
+        learner = run.learner
+        return Trained(
+            policy=policy,
+            reward=run.learned_reward(),
+            env_steps=learner.env_steps,
+            figures={
+                "learner": {"algo": learner.algo, **dataclasses.asdict(learner.config)},
+                "train_s": time.perf_counter() - start,
+            },
+            headline=f"{learner.env_steps} env steps of {learner.algo.upper()}",
+        )
+
+    return train
+
+
+def register_offpolicy(cls: type[OffPolicyImitation], summary: str) -> None:
+    """Register ``cls``: its learner is built by the run (``--set learner.FIELD=V``)."""
+    register(
+        cls.config_class,
+        make=offpolicy_trainer(cls),
+        summary=summary,
+        learner=cls.build_learner,
+        learner_steps=DEFAULT_STEPS,
+        resumable=True,
+    )
+
+
+register_offpolicy(
+    SQIL,
+    "SQIL (Reddy et al. 2020): an off-policy learner (DQN for Discrete actions, SAC for Box) "
+    "rewarded 1 on demonstrated transitions and 0 on its own.",
+)
+register_offpolicy(
+    IQLearn,
+    "IQ-Learn (Garg et al. 2021): inverse soft-Q learning on DQN or SAC; no discriminator. "
+    "The reward it implies lands in OUT/reward.",
+)
