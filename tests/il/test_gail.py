@@ -146,7 +146,7 @@ def test_gail_learns_fixed_horizon_cartpole_from_one_demonstration() -> None:
 
     Every episode lasts 500 steps; dropping the pole only freezes the observation. A replay
     that forgot the states the learner left behind rewarded them again (2 of 3 seeds reached
-    500 with 4096 rows, 3 of 3 with the default 65536 and its 0.9 share).
+    500 with 4096 rows, 3 of 3 with the default 65536 and its 0.5 share).
     """
     env_id = "apprentice/FixedHorizonCartPole-v1"
     env = gym.make_vec(env_id, num_envs=1)
