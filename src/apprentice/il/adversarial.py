@@ -93,11 +93,12 @@ class AdversarialConfig:
 
     replay_size: int = 65_536
     """Generator transitions kept from earlier rollouts for the discriminator (0: this one's);
-    the Duckietown thesis's replay buffer. A discriminator that sees only the latest rollouts
-    forgets the states the learner left behind, and rewards them again: on fixed-horizon
-    CartPole the learner then learns to drop the pole on the side it has not visited for a
-    while (1 demonstration, 200k steps: 2 of 3 seeds at 500 with 4096, 3 of 3 with 65536).
-    Image rows are capped at :data:`REPLAY_BYTES` in all."""
+    the Duckietown thesis's replay buffer, here a uniform sample of every rollout so far
+    (reservoir sampling). A discriminator that sees only the latest rollouts forgets the
+    states the learner left behind, and rewards them again: on fixed-horizon CartPole the
+    learner then drops the pole on the side it has not visited for a while (4 demonstrations,
+    300k steps: the latest 65536 rows, 1 of 3 seeds at 500; the reservoir, 3 of 3). Image rows
+    are capped at :data:`REPLAY_BYTES` in all."""
 
     replay_fraction: float = 0.5
     """Share of each discriminator step's generator rows drawn from the replay (the rest from
@@ -278,6 +279,7 @@ class Adversarial(ABC):
         self._optimizer = torch.optim.Adam(groups, self.config.disc_learning_rate)
         self._generator = torch.Generator().manual_seed(seed)
         self._replay: Rows | None = None
+        self._capacity = self._seen = 0
         self.start_policy: Policy | None = None
         """The BC warm start's policy, as it was before adversarial training (with ``bc``)."""
         self.metrics: dict[str, float] = {}
@@ -372,11 +374,37 @@ class Adversarial(ABC):
                 self._step(rows, self._replay)
         self.module.eval()
         if cfg.replay_size:
-            pool = _cat(rows, self._replay)
-            self._replay = _take(pool, slice(0, self._replay_limit(pool)))
+            self._remember(rows)
         with torch.no_grad():
             rewards = self._rewards(_take(rows, slice(0, len(obs))))
         return rewards.numpy()
+
+    def _remember(self, rows: Rows) -> None:
+        """Keep ``rows`` in the replay, a uniform sample of every generator row seen so far.
+
+        Reservoir sampling (Vitter's algorithm R): once the replay is full, the ``i``-th row
+        seen replaces a random one with probability ``capacity / i``. A replay of the latest
+        rows only forgets the states the learner stopped visiting (a fixed-horizon CartPole
+        learner that keeps the pole up for 65k steps leaves no fallen pole in it), and the
+        discriminator then rewards them again.
+        """
+        n = len(rows["weight"])
+        if self._replay is None:
+            capacity = self._replay_limit(rows)
+            self._replay = {k: v[:0].clone() for k, v in rows.items()}
+            self._capacity, self._seen = capacity, 0
+        held = len(self._replay["weight"])
+        fill = min(n, self._capacity - held)
+        if fill:
+            self._replay = _cat(self._replay, _take(rows, slice(0, fill)))
+        if fill < n:
+            seen = self._seen + fill + torch.arange(1, n - fill + 1, dtype=torch.float64)
+            draw = (torch.rand(n - fill, generator=self._generator, dtype=torch.float64) * seen).long()
+            keep = draw < self._capacity
+            slots, new = draw[keep], torch.arange(fill, n)[keep]
+            for k, v in self._replay.items():
+                v[slots] = rows[k][new]
+        self._seen += n
 
     def _replay_limit(self, rows: Rows) -> int:
         """Rows the replay keeps: ``replay_size``, fewer where they would pass :data:`REPLAY_BYTES`."""
