@@ -1,4 +1,4 @@
-"""Peer runner: the `imitation` library's (1.0.1) GAIL and AIRL, as its documentation sets them up.
+"""Peer runner: the `imitation` library's (1.0.1) GAIL, AIRL and SQIL, as its documentation sets them up.
 
 Runs in the peer virtual env (``benchmarks/peers/README.md``) and never imports apprentice; it
 reads the demos ``.npz`` apprentice exports (helpers shared with ``imitation_bc_dagger.py``).
@@ -9,6 +9,8 @@ with ``RolloutInfoWrapper``); GAIL's ``BasicRewardNet`` and AIRL's ``BasicShaped
 ``RunningNorm`` inputs; ``demo_batch_size`` 1024 (or all the demonstrated steps, if fewer),
 ``gen_replay_buffer_capacity`` 512, ``n_disc_updates_per_round`` 8 (GAIL) / 16 (AIRL),
 ``allow_variable_horizon`` (its episodes end early; imitation warns this biases the result).
+SQIL: imitation's ``SQIL`` with its defaults (stable-baselines3's DQN, ``MlpPolicy``) on the same
+8 envs.
 Every ``--eval-every`` generator steps (one round; ``--steps`` is rounded up to whole ones) the policy plays ``--check-episodes`` seeded episodes
 (untimed) to find when it first reaches ``--threshold`` of the expert-normalized return; at the
 end it plays ``--eval-episodes`` episodes, episode i from ``reset(seed=1000 + i)``.
@@ -46,7 +48,7 @@ def main() -> None:
     p.add_argument("--env", required=True)
     p.add_argument("--demos", type=Path, required=True)
     p.add_argument("--n-traj", type=int, default=1)
-    p.add_argument("--algo", choices=("gail", "airl"), required=True)
+    p.add_argument("--algo", choices=("gail", "airl", "sqil"), required=True)
     p.add_argument("--steps", type=int, default=200_000)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--eval-every", type=int, default=16_384)
@@ -63,6 +65,9 @@ def main() -> None:
     venv = make_vec_env(
         args.env, rng=rng, n_envs=8, post_wrappers=[lambda env, _: RolloutInfoWrapper(env)]
     )
+    if args.algo == "sqil":
+        run_sqil(args, demos, venv)
+        return
     learner = PPO(
         env=venv,
         policy=MlpPolicy,
@@ -111,6 +116,51 @@ def main() -> None:
     record = {
         "lib": "imitation",
         "algo": args.algo,
+        "env": args.env,
+        "n_traj": args.n_traj,
+        "seed": args.seed,
+        "return": final,
+        "std": std,
+        "env_steps": int(done),
+        "train_s": train_s,
+        "reached": reached,
+    }
+    args.out.write_text(json.dumps(record, indent=2) + "\n")
+
+
+def run_sqil(args: argparse.Namespace, demos: list, venv: object) -> None:
+    """imitation's SQIL (DQN, its defaults) in one ``train`` call, checked every ``--eval-every``
+    steps by a callback whose time is taken out of the clock."""
+    from imitation.algorithms.sqil import SQIL
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    trainer = SQIL(
+        venv=venv, demonstrations=demos, policy="MlpPolicy", rl_kwargs={"seed": args.seed}
+    )
+    span = args.expert_return - args.random_return
+    state = {"reached": None, "eval_s": 0.0, "next": args.eval_every}
+    start = time.perf_counter()
+
+    class Check(BaseCallback):
+        def _on_step(self) -> bool:
+            if self.num_timesteps >= state["next"]:
+                t = time.perf_counter()
+                state["next"] += args.eval_every
+                ret, _ = evaluate(policy_act(trainer.policy), args.env, args.check_episodes)
+                if state["reached"] is None and (ret - args.random_return) / span >= args.threshold:
+                    clock = t - start - state["eval_s"]
+                    state["reached"] = {"env_steps": self.num_timesteps, "train_s": clock}
+                print(f"imitation sqil {args.env} steps={self.num_timesteps} return={ret:.1f}")
+                state["eval_s"] += time.perf_counter() - t
+            return True
+
+    trainer.train(total_timesteps=args.steps, callback=Check())
+    train_s = time.perf_counter() - start - state["eval_s"]
+    done, reached = trainer.rl_algo.num_timesteps, state["reached"]
+    final, std = evaluate(policy_act(trainer.policy), args.env, args.eval_episodes)
+    record = {
+        "lib": "imitation",
+        "algo": "sqil",
         "env": args.env,
         "n_traj": args.n_traj,
         "seed": args.seed,

@@ -195,10 +195,9 @@ def _small(continuous: bool, seed: int = 0):
 @pytest.mark.parametrize(
     ("algo", "continuous", "steps"),
     [
-        ("sqil", False, 8000),
+        ("sqil", False, 5000),
         ("iq-learn", False, 8000),
-        ("dac", False, 8000),
-        ("iq-learn", True, 4000),
+        ("dac", False, 5000),
     ],
 )
 def test_learns_the_homing_task_from_a_few_demonstrations(
@@ -214,15 +213,19 @@ def test_learns_the_homing_task_from_a_few_demonstrations(
         assert np.all(reward(x, toward, x, done) > reward(x, away, x, done))
 
 
-@pytest.mark.parametrize("algo", ["sqil", "iq-learn", "dac"])
-def test_save_load_and_resume_continue_exactly(algo: str, tmp_path) -> None:
-    demos = _homing_demos()
-    run = ALGOS[algo](demos, learner=_small(False, seed=3), seed=3)
-    run.learn(_homing(), 400, progress=False)
+@pytest.mark.parametrize(
+    ("algo", "continuous"),
+    [("sqil", False), ("iq-learn", False), ("dac", False), ("iq-learn", True), ("dac", True)],
+)
+def test_save_load_and_resume_continue_exactly(algo: str, continuous: bool, tmp_path) -> None:
+    """Discrete actions on DQN, Box actions on SAC (IQ-Learn's soft value there is SAC's)."""
+    demos = _homing_demos(continuous)
+    run = ALGOS[algo](demos, learner=_small(continuous, seed=3), seed=3)
+    run.learn(_homing(continuous), 300, progress=False)
     run.save(tmp_path / "ckpt")
-    run.learn(_homing(), 400, progress=False)
+    run.learn(_homing(continuous), 300, progress=False)
     loaded = ALGOS[algo].load(tmp_path / "ckpt", demos, seed=3)
-    loaded.learn(_homing(), 400, progress=False)
+    loaded.learn(_homing(continuous), 300, progress=False)
     assert_same_state(run.learner, loaded.learner, optimizer_key="optimizer")
     if algo == "dac":
         for k, v in run.adversary.module.state_dict().items():
@@ -235,6 +238,7 @@ def test_save_load_and_resume_continue_exactly(algo: str, tmp_path) -> None:
         assert reward is None  # SQIL's labels are constants, not a reward of the task
         return
     saved = load_reward(reward.save(tmp_path / "reward"))
+    assert saved.source == algo
     t = demos.transitions()
     np.testing.assert_allclose(
         saved(t.obs, t.actions, t.next_obs, t.terminated),

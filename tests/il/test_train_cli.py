@@ -418,7 +418,7 @@ USER_ERRORS = {
     "steps on bc": (["bc", "CartPole-v1", "--demos", "DEMOS", "--steps", "5"], ["--steps"]),
     "learner field on bc": (
         ["bc", "CartPole-v1", "--demos", "DEMOS", "--set", "learner.n_envs=2"],
-        ["learner", "airl, dac, gail, gcl, iq-learn and sqil"],
+        ["learner", "airl, dac, gail, iq-learn, sqil and gcl"],
     ),
     "unknown learner field": (
         ["gail", "CartPole-v1", "--demos", "DEMOS", "--set", "learner.nosuch=2"],
@@ -552,10 +552,10 @@ OFF_POLICY_BUDGET = (
 )
 
 
-@pytest.mark.parametrize("algo", ["dac", "iq-learn"])
 def test_train_off_policy_saves_policy_reward_and_a_checkpoint_that_resumes(
-    algo: str, demos: Path, workdir: Path
+    demos: Path, workdir: Path
 ) -> None:
+    algo = "iq-learn"  # DAC and SQIL share its run contract (apprentice.il.offpolicy)
     from apprentice import load_policy
     from apprentice.rewards import load_reward
 

@@ -113,7 +113,7 @@ def test_the_loss_weights_generator_rows_by_their_sampler_and_demos_by_the_curre
             p.add_(0.5)
     run.reward(obs[:1], actions[:1], obs[:1], terminated[:1])
     assert run._replay is not None
-    assert run._replay["log_q"][1:7].tolist() == pytest.approx(rows["log_q"][:6].tolist())
+    assert run._replay["log_q"][:6].tolist() == pytest.approx(rows["log_q"][:6].tolist())
     # the loss: demonstrations weighted by the current policy, in the background too
     expert = {k: v[:3] for k, v in run._expert.items()}
     learner = {k: v[:7] for k, v in rows.items()}

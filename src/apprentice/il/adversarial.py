@@ -399,7 +399,9 @@ class Adversarial(ABC):
             self._replay = _cat(self._replay, _take(rows, slice(0, fill)))
         if fill < n:
             seen = self._seen + fill + torch.arange(1, n - fill + 1, dtype=torch.float64)
-            draw = (torch.rand(n - fill, generator=self._generator, dtype=torch.float64) * seen).long()
+            draw = (
+                torch.rand(n - fill, generator=self._generator, dtype=torch.float64) * seen
+            ).long()
             keep = draw < self._capacity
             slots, new = draw[keep], torch.arange(fill, n)[keep]
             for k, v in self._replay.items():

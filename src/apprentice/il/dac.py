@@ -162,7 +162,10 @@ class DAC(OffPolicyImitation):
 
     def learned_reward(self) -> LearnedReward:
         """The discriminator's reward, measured from the absorbing state's (as GAIL's)."""
-        return self.adversary.learned_reward()
+        adv = self.adversary
+        return LearnedReward(
+            adv.discriminator, form=adv.config.reward, offset=adv.reward_offset(), source=self.name
+        )
 
     def extra_state(self) -> tuple[dict[str, torch.Tensor], dict[str, Any]]:
         """The discriminator, its absorbing logit, optimizer and generator; the step count."""
