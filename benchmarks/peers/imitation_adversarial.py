@@ -113,15 +113,28 @@ def main() -> None:
                 reached = {"env_steps": done, "train_s": train_s}
             print(f"imitation {args.algo} {args.env} steps={done} return={ret:.1f}", flush=True)
         final, std = evaluate(policy_act(learner.policy), args.env, args.eval_episodes)
+    write_record(args, args.algo, final, std, int(done), train_s, reached)
+
+
+def write_record(
+    args: argparse.Namespace,
+    algo: str,
+    final: float,
+    std: float,
+    env_steps: int,
+    train_s: float,
+    reached: dict | None,
+) -> None:
+    """The run's JSON record in ``--out``."""
     record = {
         "lib": "imitation",
-        "algo": args.algo,
+        "algo": algo,
         "env": args.env,
         "n_traj": args.n_traj,
         "seed": args.seed,
         "return": final,
         "std": std,
-        "env_steps": int(done),
+        "env_steps": env_steps,
         "train_s": train_s,
         "reached": reached,
     }
@@ -158,19 +171,7 @@ def run_sqil(args: argparse.Namespace, demos: list, venv: object) -> None:
     train_s = time.perf_counter() - start - state["eval_s"]
     done, reached = trainer.rl_algo.num_timesteps, state["reached"]
     final, std = evaluate(policy_act(trainer.policy), args.env, args.eval_episodes)
-    record = {
-        "lib": "imitation",
-        "algo": "sqil",
-        "env": args.env,
-        "n_traj": args.n_traj,
-        "seed": args.seed,
-        "return": final,
-        "std": std,
-        "env_steps": int(done),
-        "train_s": train_s,
-        "reached": reached,
-    }
-    args.out.write_text(json.dumps(record, indent=2) + "\n")
+    write_record(args, "sqil", final, std, int(done), train_s, reached)
 
 
 if __name__ == "__main__":

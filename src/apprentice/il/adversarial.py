@@ -158,6 +158,23 @@ class AdversarialConfig:
             raise UserError(f"{name}.entropy_weight must be >= 0, got {self.entropy_weight}")
 
 
+def checked_config(run: Any, config: Any, demos: Dataset) -> Any:
+    """``config``, or ``run.config_class()`` when None; checked with the demonstrations.
+
+    A config of another class, or demonstrations without steps, is a :class:`UserError`: what
+    every imitation run's constructor checks first.
+    """
+    name = type(run).__name__
+    config = config if config is not None else run.config_class()
+    if not isinstance(config, run.config_class):
+        raise UserError(
+            f"{name} takes a {run.config_class.__name__}, not a {type(config).__name__}"
+        )
+    if demos.n_steps == 0:
+        raise UserError(f"{name}: the demonstrations hold no steps")
+    return config
+
+
 def distinct_observations(demos: Dataset) -> np.ndarray:
     """The demonstrations' observations, each distinct one once: what they are standardised by.
 
@@ -242,14 +259,8 @@ class Adversarial(ABC):
         learner: Learner | None = None,
         seed: int = 0,
     ) -> None:
-        self.config = config if config is not None else self.config_class()
-        if not isinstance(self.config, self.config_class):
-            raise UserError(
-                f"{type(self).__name__} takes a {self.config_class.__name__}, "
-                f"not a {type(self.config).__name__}"
-            )
-        if demos.n_steps == 0:
-            raise UserError(f"{type(self).__name__}: the demonstrations hold no steps")
+        checked: AdversarialConfig = checked_config(self, config, demos)
+        self.config = checked
         self.demos, self.seed = demos, seed
         self.learner = (
             learner

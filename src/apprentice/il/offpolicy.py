@@ -46,7 +46,7 @@ from apprentice.config import check_fields
 from apprentice.data.dataset import Dataset
 from apprentice.envs import make_vec
 from apprentice.errors import UserError
-from apprentice.il.adversarial import distinct_observations
+from apprentice.il.adversarial import checked_config, distinct_observations
 from apprentice.nn.policy import Policy
 from apprentice.registry import Kind, Task, Trained, register
 from apprentice.rewards.discriminator import Discriminator
@@ -137,14 +137,8 @@ class OffPolicyImitation:
         learner: Learner | None = None,
         seed: int = 0,
     ) -> None:
-        self.config = config if config is not None else self.config_class()
-        if not isinstance(self.config, self.config_class):
-            raise UserError(
-                f"{type(self).__name__} takes a {self.config_class.__name__}, "
-                f"not a {type(self.config).__name__}"
-            )
-        if demos.n_steps == 0:
-            raise UserError(f"{type(self).__name__}: the demonstrations hold no steps")
+        checked: OffPolicyImitationConfig = checked_config(self, config, demos)
+        self.config = checked
         self.demos, self.seed = demos, seed
         meta = demos.metadata
         self.learner = learner or self.build_learner(
