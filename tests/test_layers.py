@@ -23,7 +23,7 @@ LAYERS: dict[str, int] = {
     **dict.fromkeys(("config", "registry"), 0),
     **dict.fromkeys(("envs", "nn", "data", "rewards"), 1),
     **dict.fromkeys(("rl", "experts", "eval", "il", "irl"), 2),
-    "runs": 3,
+    **dict.fromkeys(("runs", "bench"), 3),
     **dict.fromkeys(("cli", "__init__", "__main__"), 4),
 }
 """Package (or top-level module) -> layer; a module imports from its layer and those below."""

@@ -18,7 +18,7 @@ from typing import Annotated, Any
 import typer
 
 from apprentice import __version__
-from apprentice.cli import demos
+from apprentice.cli import bench, demos
 from apprentice.cli.common import console, err_console, lazy_group
 from apprentice.cli.eval import evaluate
 from apprentice.cli.play import play
@@ -30,7 +30,7 @@ try:  # typer >= 0.22 carries its own copy of click
 except ImportError:  # pragma: no cover - older typer uses click itself
     from click import exceptions as click_exceptions  # type: ignore[no-redef]
 
-FLOW = ("quickstart", "expert", "play", "demos", "train", "eval")
+FLOW = ("quickstart", "expert", "play", "demos", "train", "eval", "bench", "tune")
 """Verbs in the order of the flow (expert -> demonstrations -> learner -> evaluation)."""
 
 
@@ -48,7 +48,8 @@ app = typer.Typer(
     help="Learn policies, and the rewards behind them, from demonstrations.\n\n"
     "The flow: train or script an expert (expert train), record demonstrations from it "
     "(demos collect, or play at the keyboard), check and inspect them (demos check, demos info), "
-    "learn from them (train ALGO), and evaluate policies (eval). "
+    "learn from them (train ALGO), and evaluate policies (eval). Benchmark suites run on Ray "
+    "(bench SUITE), and so does a hyperparameter search (tune ALGO ENV). "
     "`apprentice quickstart` runs it all on CartPole-v1.",
     no_args_is_help=True,
     add_completion=False,
@@ -58,6 +59,8 @@ app.command("quickstart")(quickstart)
 app.command("play")(play)
 app.command("eval")(evaluate)
 app.add_typer(demos.app, name="demos")
+app.add_typer(bench.app, name="bench")
+app.command("tune")(bench.tune)
 app.add_typer(
     typer.Typer(),
     name="expert",

@@ -84,6 +84,13 @@ def _register_optional(env_id: str) -> None:
             import highway_env  # noqa: F401
 
 
+def check_id(env_id: str) -> None:
+    """Raise the one-line error of :func:`make` if ``env_id`` is no registered task (makes none)."""
+    _register_optional(env_id)
+    if env_id not in gym.registry:
+        raise _unknown(env_id, gym.error.NameNotFound(f"no task {env_id!r} is registered"))
+
+
 def make(env_id: str, **kwargs: Any) -> gym.Env[Any, Any]:
     """``gymnasium.make`` with a one-line error (and suggestions) for an unknown id."""
     _register_optional(env_id)

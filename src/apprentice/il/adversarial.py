@@ -551,6 +551,7 @@ def _trainer(cls: type[Adversarial]) -> Callable[[AdversarialConfig, Task], Trai
                 config,
                 learner=learner,
                 seed=task.seed,
+                callback=task.callback,
                 log_dir=log_dir,
                 progress=task.progress,
             )

@@ -60,7 +60,7 @@ class BCConfig:
 
     The recipe is the Duckietown thesis's, but its step size, batch and patience (1e-4, 32, 20) were chosen
     for tens of thousands of camera frames. The defaults here are tuned on classic-control
-    demonstrations (hundreds to thousands of pairs, ``benchmarks/bc_dagger.py``); set the
+    demonstrations (hundreds to thousands of pairs, ``apprentice bench classic-imitation``); set the
     Duckietown thesis's for large image datasets.
     """
 

@@ -504,7 +504,9 @@ def offpolicy_trainer(
         env = make_vec(task.env_id, int(getattr(run.learner.config, "n_envs", 1)))
         last = [run.learner.env_steps]
 
-        def checkpoint(learner: Learner, _: dict[str, float]) -> None:
+        def checkpoint(learner: Learner, metrics: dict[str, float]) -> None:
+            if task.callback is not None:
+                task.callback(learner, metrics)
             if ckpt is not None and learner.env_steps - last[0] >= config.checkpoint_every:
                 run.save(ckpt)
                 last[0] = learner.env_steps

@@ -19,7 +19,7 @@ Each trained policy then plays ``--eval-episodes`` episodes with deterministic a
 from ``reset(seed=1000 + i)``. Training time (``time.perf_counter``, training only) and, for
 DAgger, the env steps it took are recorded.
 
-    /work/peer-venvs/imitation/bin/python benchmarks/peers/imitation_bc_dagger.py \\
+    /work/peer-venvs/imitation/bin/python src/apprentice/bench/peers/imitation_bc_dagger.py \\
         --env CartPole-v1 --demos demos.npz --expert expert/ --n-traj 1 4 7 10 --seeds 0 1 2 \\
         --out imitation.json
 

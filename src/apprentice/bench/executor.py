@@ -1,0 +1,297 @@
+"""Running a suite's cells as Ray tasks, on this machine or on a cluster, into a results store.
+
+Without an address, a local Ray is started on this machine's cores (one worker per core unless
+``workers`` says otherwise) and stopped at the end; with one, the cells run on that cluster.
+Each cell is one Ray task of ``kind.cpus`` CPUs (one torch thread); the cells of a task wait
+for that task's ``prepare`` (its expert, demonstrations and references), which runs once and
+is kept in the run folder. The driver writes each cell's record as it ends (workers on other
+machines need no shared disk). A cell that raises, or whose worker or node dies, is retried
+``suite.retries`` times by Ray, then recorded as failed; the suite goes on.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import platform
+import socket
+import sys
+import time
+import traceback
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from datetime import UTC, datetime
+from typing import Any
+
+from apprentice.bench import kinds
+from apprentice.bench.store import Store
+from apprentice.bench.suite import Cell, Suite
+from apprentice.errors import UserError
+from apprentice.progress import is_quiet
+
+LOOPBACK = "RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER"
+"""Ray's setting that keeps a one-machine Ray on 127.0.0.1 (read when ray is first imported):
+Ray otherwise binds its ports on the machine's network address, for nodes that never come."""
+_ENV = {"OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1", "APPRENTICE_QUIET": "1"}
+"""What every worker runs with: one thread per cell, no progress bars."""
+
+
+@dataclass(frozen=True)
+class Outcome:
+    """What a call of :func:`run_suite` did."""
+
+    cells: int
+    """Cells in the suite (as asked: --quick, --seeds)."""
+    skipped: int
+    """Cells already finished in the folder."""
+    ran: int
+    failed: int
+    wall_s: float
+
+
+def versions() -> dict[str, str]:
+    """The versions a record carries."""
+    from importlib import metadata
+
+    try:
+        ours = metadata.version("apprentice")
+    except metadata.PackageNotFoundError:  # pragma: no cover - run from a bare source tree
+        ours = "unknown"
+    out = {"apprentice": ours, "python": platform.python_version()}
+    for name in ("torch", "gymnasium", "numpy", "ray"):
+        module = sys.modules.get(name)
+        if module is not None:
+            out[name] = str(getattr(module, "__version__", ""))
+    return out
+
+
+def _host() -> str:
+    return f"{socket.gethostname()} ({platform.machine()})"
+
+
+def _prepare_task(suite: Suite, cell: Cell, cached: Mapping[str, Any] | None) -> dict[str, Any]:
+    """A group's shared values, on a worker."""
+    _one_thread()
+    kind = kinds.get(suite.kind)
+    assert kind.prepare is not None
+    return kind.prepare(suite, cell, cached)
+
+
+def _cell_task(suite: Suite, cell: Cell, shared: Any) -> dict[str, Any]:
+    """One cell, on a worker: its result, wall time, host and versions."""
+    import ray
+
+    _one_thread()
+    start = time.perf_counter()
+    result = kinds.get(suite.kind).run(suite, cell, shared)
+    return {
+        "result": result,
+        "wall_s": time.perf_counter() - start,
+        "host": _host(),
+        "node": ray.get_runtime_context().get_node_id(),
+        "versions": versions(),
+    }
+
+
+def _one_thread() -> None:
+    """One torch thread per cell (workers also run with OMP_NUM_THREADS=1, read at import)."""
+    torch = sys.modules.get("torch")
+    if torch is not None:
+        torch.set_num_threads(1)
+
+
+def _error_text(exc: BaseException) -> str:
+    """The last line of a cell's error: what went wrong, not Ray's wrapping."""
+    cause = getattr(exc, "cause", None)
+    if isinstance(cause, BaseException):
+        exc = cause
+    text = "".join(traceback.format_exception_only(type(exc), exc)).strip()
+    return text.splitlines()[-1][:500] if text else type(exc).__name__
+
+
+def run_suite(
+    suite: Suite,
+    cells: Sequence[Cell],
+    store: Store,
+    *,
+    address: str | None = None,
+    workers: int | None = None,
+    peers: Mapping[str, str] | None = None,
+    progress: bool = True,
+    echo: Any = None,
+) -> Outcome:
+    """Run every cell of ``cells`` not yet finished in ``store`` (see the module docstring).
+
+    ``peers`` maps a peer library to its Python; ``echo(line)`` is called with one line per
+    finished cell when no progress bar is shown (a log, a pipe).
+    """
+    start = time.perf_counter()
+    kind = kinds.get(suite.kind)
+    with store.writing():
+        store.save_suite(suite.to_dict())
+        done = store.finished()
+        todo = [c for c in cells if c.key not in done]
+        if not todo:
+            return Outcome(len(cells), len(cells), 0, 0, time.perf_counter() - start)
+        if not address:  # a local Ray listens on the loopback address only
+            os.environ.setdefault(LOOPBACK, "0")
+        try:
+            import ray
+        except ImportError:
+            raise UserError(
+                "apprentice bench runs cells on Ray: pip install 'apprentice[ray]'"
+            ) from None
+        env = dict(_ENV)
+        for lib, python in (peers or {}).items():
+            env[kinds.PEER_PYTHON.format(lib=lib.upper().replace("-", "_"))] = python
+        os.environ.update({k: v for k, v in env.items() if k.startswith("APPRENTICE_PEER")})
+        init: dict[str, Any] = {
+            "include_dashboard": False,
+            "logging_level": "ERROR",
+            "log_to_driver": False,
+            "runtime_env": {"env_vars": env},
+        }
+        if address:
+            init["address"] = address
+        else:  # a new Ray of our own, never one a `ray start` left running
+            init["address"] = "local"
+            init["num_cpus"] = workers or os.cpu_count() or 1
+        ray.init(**init)
+        try:
+            failed = _drive(ray, suite, kind, todo, store, progress=progress, echo=echo)
+        finally:
+            ray.shutdown()
+    return Outcome(
+        len(cells), len(cells) - len(todo), len(todo), failed, time.perf_counter() - start
+    )
+
+
+def _drive(
+    ray: Any,
+    suite: Suite,
+    kind: kinds.CellKind,
+    todo: Sequence[Cell],
+    store: Store,
+    *,
+    progress: bool,
+    echo: Any,
+) -> int:
+    """Submit the groups' preparations and the cells; record each as it ends."""
+    options = {"max_retries": suite.retries, "retry_exceptions": True}
+    prepare = ray.remote(_prepare_task).options(num_cpus=1, **options)
+    cell_task = ray.remote(_cell_task).options(num_cpus=kind.cpus, **options)
+    shared_refs: dict[str, Any] = {}
+    preparing: dict[Any, str] = {}
+    pending: dict[Any, Cell] = {}
+    for cell in todo:
+        group = kind.group(cell)
+        if group is not None and kind.prepare is not None and group not in shared_refs:
+            ref = prepare.remote(suite, cell, store.shared(group))
+            shared_refs[group] = ref
+            preparing[ref] = group
+        shared = None if group is None else shared_refs.get(group)
+        pending[cell_task.remote(suite, cell, shared)] = cell
+    failed = 0
+    bar = _Bar(len(todo), progress and not is_quiet(), suite.name)
+    with bar:
+        while pending:
+            waiting = list(preparing) + list(pending)
+            ready, _ = ray.wait(waiting, num_returns=1, timeout=1.0)
+            total_cpus = max(1.0, float(ray.cluster_resources().get("CPU", 1.0)))
+            free = float(ray.available_resources().get("CPU", total_cpus))
+            bar.status(running=round((total_cpus - free) / kind.cpus), failed=failed)
+            for ref in ready:
+                if ref in preparing:
+                    group = preparing.pop(ref)
+                    with contextlib.suppress(Exception):  # its cells record the error
+                        store.save_shared(group, ray.get(ref), kinds.SAVED)
+                    continue
+                cell = pending.pop(ref)
+                record = _record(suite, cell)
+                try:
+                    got = ray.get(ref)
+                except Exception as exc:
+                    record.update(status="failed", error=_error_text(exc))
+                    failed += 1
+                else:
+                    record.update(status="ok", **got)
+                store.append(record)
+                bar.advance()
+                bar.status(running=round((total_cpus - free) / kind.cpus), failed=failed)
+                if echo is not None and not bar.shown:
+                    echo(_line(record, kind.metric, bar.done, len(todo)))
+    return failed
+
+
+def _record(suite: Suite, cell: Cell) -> dict[str, Any]:
+    return {
+        "key": cell.key,
+        "suite": suite.name,
+        "kind": suite.kind,
+        "cell": dict(cell.params),
+        "settings": dict(cell.settings),
+        "seed": cell.params.get("seed"),
+        "finished": datetime.now(UTC).isoformat(timespec="seconds"),
+    }
+
+
+def _line(record: Mapping[str, Any], metric: str, done: int, total: int) -> str:
+    cell = Cell(record["suite"], record["kind"], record["cell"], record["settings"])
+    if record["status"] == "ok":
+        value = record["result"].get(metric)
+        shown = f"{metric} {value:.3f}" if isinstance(value, int | float) else "done"
+        return f"[{done}/{total}] {cell.label}: {shown} ({record['wall_s']:.1f} s)"
+    return f"[{done}/{total}] {cell.label}: failed: {record['error']}"
+
+
+class _Bar:
+    """The progress bar over cells: done, running, failed, time left."""
+
+    def __init__(self, total: int, enabled: bool, name: str) -> None:
+        from rich.console import Console
+
+        self.total, self.done = total, 0
+        console = Console(stderr=True)
+        self.shown = enabled and console.is_terminal
+        self._bar: Any = None
+        if self.shown:
+            from rich.progress import (
+                BarColumn,
+                MofNCompleteColumn,
+                Progress,
+                TextColumn,
+                TimeElapsedColumn,
+                TimeRemainingColumn,
+            )
+
+            self._bar = Progress(
+                TextColumn(f"{name} cells"),
+                BarColumn(),
+                MofNCompleteColumn(),
+                TextColumn("{task.fields[status]}"),
+                TimeElapsedColumn(),
+                TextColumn("left"),
+                TimeRemainingColumn(),
+                console=console,
+                transient=False,
+            )
+            self._task = self._bar.add_task("cells", total=total, status="")
+
+    def __enter__(self) -> _Bar:
+        if self._bar is not None:
+            self._bar.__enter__()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        if self._bar is not None:
+            self._bar.__exit__(None, None, None)
+
+    def advance(self) -> None:
+        self.done += 1
+        if self._bar is not None:
+            self._bar.advance(self._task)
+
+    def status(self, *, running: int, failed: int) -> None:
+        if self._bar is not None:
+            text = f"running {running}, failed {failed}"
+            self._bar.update(self._task, status=text)

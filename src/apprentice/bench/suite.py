@@ -1,0 +1,382 @@
+"""Suites as data: a grid of cells declared in a TOML file, checked before anything runs.
+
+A suite file names a cell kind (:mod:`apprentice.bench.kinds`: what one cell runs and what it
+measures) and the grid of its cells::
+
+    name = "classic-imitation"
+    title = "BC, DAgger, SMILe, GAIL and AIRL on classic control"
+    kind = "imitation"
+
+    [grid]                       # every combination is one cell
+    task = ["CartPole-v1", "Acrobot-v1", "MountainCar-v0"]
+    learner = ["bc", "dagger", "smile", "gail", "airl"]
+    demos = [1, 4, 7, 10]
+    seed = [0, 1, 2, 3, 4]
+
+    [quick]                      # --quick: these axes replace the grid's
+    task = ["CartPole-v1"]
+
+    [settings.gail]              # what every cell of a learner gets (the kind lists the fields)
+    steps = 200_000
+
+    [references]                 # what the kind measures scores against
+    expert = "preset"
+
+    [[published]]                # figures quoted beside ours in the report
+    task = "CartPole-v1"
+    learner = "bc"
+    demos = 1
+    score = 0.29
+    source = "the GAIL paper's Figure 1"
+
+    [[peers]]                    # the library a user would pick instead, run as cells too
+    lib = "imitation"
+    version = "1.0.1"
+    learners = ["bc", "dagger", "gail", "airl"]
+
+The suites of the README's tables ship in the package (``apprentice bench list``); any other
+file is given by its path. :func:`load_suite` refuses an unknown field, axis, task or learner
+in one line, so that a typo never costs a night of cells.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import itertools
+import json
+import tomllib
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+from apprentice.errors import UserError
+
+FIELDS = {
+    "name": "the suite's name (records and reports carry it)",
+    "title": "one line on what it measures",
+    "about": "the protocol, in a paragraph (the report's first section)",
+    "kind": "the cell kind: what one cell runs",
+    "grid": "the axes of the grid, each a list",
+    "quick": "axes that --quick puts in place of the grid's",
+    "settings": "per learner (or '*' for all): the kind's settings of its cells",
+    "references": "what scores are measured against (the kind lists the fields)",
+    "published": "figures quoted beside ours: task, learner, demos, score, source",
+    "peers": "other libraries run as cells: lib, version, learners, tasks, demos",
+    "retries": "how often a failed cell is retried before it is recorded as failed",
+    "columns": "figures of a cell's result the report shows beside the score (means over seeds)",
+}
+"""Top-level fields of a suite file and what each holds."""
+PUBLISHED_FIELDS = ("task", "learner", "demos", "score", "source")
+PEER_FIELDS = ("lib", "version", "learners", "tasks", "demos", "about")
+LIB = "apprentice"
+"""The ``lib`` of our own cells."""
+
+
+@dataclass(frozen=True)
+class Peer:
+    """Another library run on some of a suite's cells (in its own Python, found by a setting)."""
+
+    lib: str
+    version: str = ""
+    learners: tuple[str, ...] = ()
+    """Our learners whose cells it runs with its own of the same name; ``ours=theirs`` runs
+    its ``theirs`` on the cells of our ``ours`` (``maxent=mce``)."""
+    tasks: tuple[str, ...] | None = None
+    """None: every task of the grid."""
+    demos: tuple[int, ...] | None = None
+    """None: every number of demonstrations of the grid."""
+    about: str = ""
+
+    def theirs(self, learner: Any) -> str | None:
+        """The peer's learner for the cells of our ``learner`` (None: it runs none)."""
+        for entry in self.learners:
+            ours, _, their = entry.partition("=")
+            if ours == learner:
+                return their or ours
+        return None
+
+    def covers(self, params: Mapping[str, Any]) -> bool:
+        """Whether this peer runs the cell of ``params``."""
+        return (
+            self.theirs(params.get("learner")) is not None
+            and (self.tasks is None or params.get("task") in self.tasks)
+            and (self.demos is None or params.get("demos") in self.demos)
+        )
+
+
+@dataclass(frozen=True)
+class Cell:
+    """One cell of a suite: a point of its grid, for one library, with its settings."""
+
+    suite: str
+    kind: str
+    params: Mapping[str, Any]
+    """The grid point: ``task``, ``learner``, ``demos``, ``seed``, ... and ``lib``."""
+    settings: Mapping[str, Any] = field(default_factory=dict)
+    """The kind's settings of this cell (from the suite's ``[settings]``)."""
+
+    @property
+    def key(self) -> str:
+        """What identifies the cell's result: its kind, grid point and settings, hashed.
+
+        The suite's name is not part of it, so a cell that two suites share is run once in a
+        folder that holds both.
+        """
+        text = json.dumps(
+            {"kind": self.kind, "params": self.params, "settings": self.settings}, sort_keys=True
+        )
+        return hashlib.sha1(text.encode()).hexdigest()[:16]
+
+    @property
+    def label(self) -> str:
+        """``CartPole-v1 gail demos=4 seed=0`` (and the library, for a peer's cells)."""
+        p = dict(self.params)
+        lib = p.pop("lib", LIB)
+        parts = [str(p.pop(k)) for k in ("task", "learner") if k in p]
+        parts += [f"{k}={v}" for k, v in p.items()]
+        return " ".join(parts) + ("" if lib == LIB else f" ({lib})")
+
+
+@dataclass(frozen=True)
+class Suite:
+    """A suite file, checked (see the module docstring)."""
+
+    name: str
+    title: str
+    kind: str
+    grid: Mapping[str, tuple[Any, ...]]
+    quick: Mapping[str, tuple[Any, ...]] = field(default_factory=dict)
+    settings: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
+    references: Mapping[str, Any] = field(default_factory=dict)
+    published: tuple[Mapping[str, Any], ...] = ()
+    peers: tuple[Peer, ...] = ()
+    about: str = ""
+    retries: int = 2
+    columns: tuple[str, ...] = ()
+    source: str = ""
+    """Where it was read from."""
+
+    def settings_for(self, learner: str | None) -> dict[str, Any]:
+        """The settings of a learner's cells: ``[settings."*"]`` updated by its own table."""
+        out = dict(self.settings.get("*", {}))
+        if learner is not None:
+            out.update(self.settings.get(learner, {}))
+        return out
+
+    def cells(
+        self,
+        *,
+        quick: bool = False,
+        seeds: Sequence[int] | None = None,
+        peers: Sequence[str] = (),
+    ) -> list[Cell]:
+        """Every cell of the grid, and the cells of the peers named in ``peers``.
+
+        ``quick`` takes the ``--quick`` grid; ``seeds``, when given, replace the grid's.
+        """
+        grid = dict(self.grid)
+        if quick:
+            grid.update(self.quick)
+        if seeds is not None:
+            grid["seed"] = tuple(seeds)
+        axes = list(grid)
+        out: list[Cell] = []
+        libs = [(LIB, None), *((p.lib, p) for p in self.peers if p.lib in peers)]
+        for values in itertools.product(*(grid[a] for a in axes)):
+            params = dict(zip(axes, values, strict=True))
+            for lib, peer in libs:
+                point = {**params, "lib": lib}
+                if peer is not None:
+                    if not peer.covers(params):
+                        continue
+                    point["learner"] = peer.theirs(params.get("learner"))
+                settings = self.settings_for(params.get("learner"))
+                out.append(Cell(self.name, self.kind, point, settings))
+        return out
+
+    def to_dict(self) -> dict[str, Any]:
+        """The suite as JSON (a run folder keeps it, so ``bench report`` needs no file)."""
+        return {
+            "name": self.name,
+            "title": self.title,
+            "about": self.about,
+            "kind": self.kind,
+            "grid": {k: list(v) for k, v in self.grid.items()},
+            "quick": {k: list(v) for k, v in self.quick.items()},
+            "settings": {k: dict(v) for k, v in self.settings.items()},
+            "references": dict(self.references),
+            "published": [dict(p) for p in self.published],
+            "peers": [
+                {
+                    "lib": p.lib,
+                    "version": p.version,
+                    "learners": list(p.learners),
+                    "tasks": None if p.tasks is None else list(p.tasks),
+                    "demos": None if p.demos is None else list(p.demos),
+                    "about": p.about,
+                }
+                for p in self.peers
+            ],
+            "retries": self.retries,
+            "columns": list(self.columns),
+            "source": self.source,
+        }
+
+
+def shipped() -> dict[str, str]:
+    """The suites that ship with apprentice: name -> title."""
+    out = {}
+    for entry in sorted(resources.files("apprentice.bench").joinpath("suites").iterdir(), key=str):
+        if entry.name.endswith(".toml"):
+            data = tomllib.loads(entry.read_text())
+            out[entry.name.removesuffix(".toml")] = str(data.get("title", ""))
+    return out
+
+
+def load_suite(name: str | Path) -> Suite:
+    """The suite called ``name`` (one that ships) or in the file ``name``, checked."""
+    path = Path(name)
+    if path.suffix == ".toml" or path.exists():
+        if not path.is_file():
+            raise UserError(f"{path}: no such suite file")
+        where, text = str(path), path.read_text()
+    else:
+        entry = resources.files("apprentice.bench").joinpath("suites", f"{name}.toml")
+        if not entry.is_file():
+            raise UserError(
+                f"unknown suite {str(name)!r}: give a .toml file or one of {', '.join(shipped())}"
+            )
+        where, text = f"{name} (shipped suite)", entry.read_text()
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise UserError(f"{where}: not valid TOML ({exc})") from exc
+    return suite_from_dict(data, where)
+
+
+def suite_from_dict(data: Mapping[str, Any], where: str = "suite") -> Suite:
+    """A :class:`Suite` from a parsed file (or a run folder's ``suite.json``), checked."""
+    from apprentice.bench import kinds
+
+    def fail(message: str) -> UserError:
+        return UserError(f"{where}: {message}")
+
+    unknown = sorted(set(data) - set(FIELDS))
+    if unknown:
+        raise fail(f"unknown field {unknown[0]!r}; a suite has {', '.join(FIELDS)}")
+    for name in ("name", "title", "kind"):
+        if not isinstance(data.get(name), str) or not data[name]:
+            raise fail(f"{name!r} is required: {FIELDS[name]}")
+    kind = kinds.get(data["kind"], where)
+    grid = _axes(data.get("grid"), "grid", kind, where, required=True)
+    quick = _axes(data.get("quick", {}), "quick", kind, where, required=False)
+    settings = data.get("settings", {})
+    if not isinstance(settings, Mapping) or not all(
+        isinstance(v, Mapping) for v in settings.values()
+    ):
+        raise fail("[settings]: a table per learner, e.g. [settings.gail] steps = 200000")
+    for learner, values in settings.items():
+        bad = sorted(set(values) - set(kind.settings))
+        if bad:
+            raise fail(
+                f"[settings.{learner}]: unknown field {bad[0]!r}; {kind.name} cells take "
+                f"{', '.join(kind.settings) or 'none'}"
+            )
+    references = data.get("references", {})
+    if not isinstance(references, Mapping):
+        raise fail("[references] must be a table")
+    bad = sorted(set(references) - set(kind.references))
+    if bad:
+        raise fail(
+            f"[references]: unknown field {bad[0]!r}; {kind.name} suites take "
+            f"{', '.join(kind.references) or 'none'}"
+        )
+    published = tuple(_published(p, where) for p in data.get("published", ()))
+    peers = tuple(_peer(p, where) for p in data.get("peers", ()))
+    retries = data.get("retries", 2)
+    if not isinstance(retries, int) or retries < 0:
+        raise fail(f"retries must be a whole number >= 0, got {retries!r}")
+    columns = data.get("columns", [])
+    if not isinstance(columns, list) or not all(isinstance(c, str) for c in columns):
+        raise fail("columns is a list of result fields, e.g. columns = ['collision_rate']")
+    suite = Suite(
+        name=data["name"],
+        title=data["title"],
+        kind=kind.name,
+        grid=grid,
+        quick=quick,
+        settings={k: dict(v) for k, v in settings.items()},
+        references=dict(references),
+        published=published,
+        peers=peers,
+        about=str(data.get("about", "")),
+        retries=retries,
+        columns=tuple(columns),
+        source=where,
+    )
+    kind.check(suite, where)
+    return suite
+
+
+def _axes(
+    table: Any, section: str, kind: Any, where: str, *, required: bool
+) -> dict[str, tuple[Any, ...]]:
+    if not isinstance(table, Mapping) or (required and not table):
+        raise UserError(f"{where}: [{section}] must be a table of axes, e.g. seed = [0, 1, 2]")
+    out: dict[str, tuple[Any, ...]] = {}
+    for axis, values in table.items():
+        if axis not in kind.axes:
+            raise UserError(
+                f"{where}: [{section}] unknown axis {axis!r}; {kind.name} cells have "
+                f"{', '.join(kind.axes)}"
+            )
+        if not isinstance(values, list) or not values:
+            raise UserError(f"{where}: [{section}] {axis} must be a non-empty list")
+        want = kind.axes[axis]
+        for v in values:
+            if not isinstance(v, want) or isinstance(v, bool):
+                raise UserError(f"{where}: [{section}] {axis}: {v!r} is not a {want.__name__}")
+        if len(set(values)) != len(values):
+            raise UserError(f"{where}: [{section}] {axis} lists a value twice")
+        out[axis] = tuple(values)
+    if required:
+        missing = [a for a in kind.required if a not in out]
+        if missing:
+            raise UserError(f"{where}: [grid] needs the axis {missing[0]!r}")
+    return out
+
+
+def _published(entry: Any, where: str) -> dict[str, Any]:
+    if not isinstance(entry, Mapping):
+        raise UserError(f"{where}: [[published]] entries are tables")
+    bad = sorted(set(entry) - set(PUBLISHED_FIELDS))
+    if bad:
+        raise UserError(
+            f"{where}: [[published]] unknown field {bad[0]!r}; fields: {', '.join(PUBLISHED_FIELDS)}"
+        )
+    if not isinstance(entry.get("score"), int | float) or not entry.get("source"):
+        raise UserError(f"{where}: [[published]] needs a score and its source")
+    return dict(entry)
+
+
+def _peer(entry: Any, where: str) -> Peer:
+    if not isinstance(entry, Mapping) or not isinstance(entry.get("lib"), str):
+        raise UserError(f"{where}: [[peers]] entries are tables with a lib")
+    bad = sorted(set(entry) - set(PEER_FIELDS))
+    if bad:
+        raise UserError(
+            f"{where}: [[peers]] unknown field {bad[0]!r}; fields: {', '.join(PEER_FIELDS)}"
+        )
+    if entry["lib"] == LIB:
+        raise UserError(f"{where}: [[peers]] lib {LIB!r} is ours; name another library")
+    tasks, demos = entry.get("tasks"), entry.get("demos")
+    return Peer(
+        lib=entry["lib"],
+        version=str(entry.get("version", "")),
+        learners=tuple(entry.get("learners", ())),
+        tasks=None if tasks is None else tuple(tasks),
+        demos=None if demos is None else tuple(demos),
+        about=str(entry.get("about", "")),
+    )

@@ -1,0 +1,73 @@
+"""The report: report.md and a self-contained report.html from a folder's records."""
+
+from __future__ import annotations
+
+import base64
+import re
+from pathlib import Path
+
+import numpy as np
+
+from apprentice.bench import Store, load_suite
+from apprentice.bench.suite import Cell
+from test_cli import run_cli
+
+
+def fill(folder: Path) -> None:
+    """Records of the classic-imitation suite's quick grid, scores made up, one cell failed."""
+    suite = load_suite("classic-imitation")
+    store = Store(folder)
+    store.save_suite(suite.to_dict())
+    rng = np.random.default_rng(0)
+    cells = suite.cells(quick=True)
+    for i, cell in enumerate(cells):
+        record = {
+            "key": cell.key,
+            "suite": suite.name,
+            "kind": suite.kind,
+            "cell": dict(cell.params),
+        }
+        record["settings"] = dict(cell.settings)
+        if i == 3:
+            store.append({**record, "status": "failed", "error": "RuntimeError: out of luck"})
+            continue
+        result = {"normalized": float(rng.uniform(0.5, 1.0)), "train_s": 1.0 + i}
+        if cell.params["learner"] == "gail":
+            result["curve"] = [[s, min(1.0, s / 40_000)] for s in (16_384, 32_768, 49_152)]
+        store.append({**record, "status": "ok", "result": result, "wall_s": 2.0, "host": "h"})
+    peer = Cell(suite.name, suite.kind, {**cells[0].params, "lib": "imitation"}, {})
+    store.append(
+        {
+            "key": peer.key,
+            "suite": suite.name,
+            "kind": suite.kind,
+            "cell": dict(peer.params),
+            "settings": {},
+            "status": "ok",
+            "result": {"normalized": 0.4, "train_s": 9.0},
+        }
+    )
+
+
+def test_report_writes_markdown_and_a_self_contained_page(tmp_path: Path) -> None:
+    fill(tmp_path)
+    proc = run_cli("bench", "report", tmp_path, cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    md = (tmp_path / "report.md").read_text()
+    page = (tmp_path / "report.html").read_text()
+    assert md.startswith("# BC, DAgger, SMILe, GAIL and AIRL on classic control")
+    assert "20 cells finished, 1 failed" in md and "out of luck" in md
+    assert "IQM of normalized [95% CI]" in md and "P(X > Y)" in md
+    assert "bc (imitation)" in md  # the peer's column and method
+    assert "GAIL paper, Figure 1" in md  # the published figure beside ours
+    for png in ("score_vs_demos.png", "curves.png", "profiles.png"):
+        assert f"]({png})" in md
+        assert (tmp_path / png).read_bytes()[:4] == b"\x89PNG"
+    images = re.findall(r'src="data:image/png;base64,([A-Za-z0-9+/=]+)"', page)
+    assert len(images) == 3 and all(base64.b64decode(i)[:4] == b"\x89PNG" for i in images)
+    assert "<table>" in page and "http" not in page.split("<body>")[1]  # nothing fetched
+
+
+def test_report_of_a_folder_without_a_run_is_an_error(tmp_path: Path) -> None:
+    proc = run_cli("bench", "report", tmp_path, cwd=tmp_path)
+    assert proc.returncode == 2 and "no suite.json" in proc.stderr

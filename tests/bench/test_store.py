@@ -1,0 +1,68 @@
+"""The results store: records survive a torn write, the latest record of a cell wins, one writer."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from apprentice.bench import Store
+from apprentice.errors import UserError
+
+
+def test_append_and_read_back(tmp_path: Path) -> None:
+    store = Store(tmp_path / "run")
+    assert store.records() == [] and store.finished() == set()
+    store.append({"key": "a", "status": "ok", "result": {"score": 1.0}})
+    store.append({"key": "b", "status": "failed", "error": "boom"})
+    assert [r["key"] for r in store.records()] == ["a", "b"]
+    assert store.finished() == {"a"}
+    store.append({"key": "b", "status": "ok", "result": {"score": 0.5}})  # a rerun that worked
+    assert store.finished() == {"a", "b"}
+    assert store.latest()["b"]["result"] == {"score": 0.5}
+
+
+def test_a_torn_last_line_is_left_out_and_cut_before_the_next_record(tmp_path: Path) -> None:
+    store = Store(tmp_path)
+    store.append({"key": "a", "status": "ok"})
+    with store.path.open("ab") as f:  # what a run killed in the middle of a write leaves
+        f.write(b'{"key": "b", "sta')
+    assert [r["key"] for r in store.records()] == ["a"]
+    store.append({"key": "c", "status": "ok"})
+    lines = store.path.read_text().splitlines()
+    assert [json.loads(line)["key"] for line in lines] == ["a", "c"]
+
+
+def test_a_damaged_middle_line_is_an_error_naming_it(tmp_path: Path) -> None:
+    store = Store(tmp_path)
+    store.path.write_text('{"key": "a"}\nnot json\n{"key": "b"}\n')
+    with pytest.raises(UserError, match=r"records.jsonl:2"):
+        store.records()
+
+
+def test_shared_values_round_trip_with_files(tmp_path: Path) -> None:
+    store = Store(tmp_path)
+    shared = {"files": {"model.safetensors": b"\x00\x01"}, "random": 1.5, "demos": object()}
+    store.save_shared("apprentice/FixedHorizonCartPole-v1", shared, ("files", "random"))
+    back = store.shared("apprentice/FixedHorizonCartPole-v1")
+    assert back == {
+        "group": "apprentice/FixedHorizonCartPole-v1",
+        "files": shared["files"],
+        "random": 1.5,
+    }
+    assert store.shared("CartPole-v1") is None
+
+
+def test_one_writer_per_folder_and_one_suite(tmp_path: Path) -> None:
+    store = Store(tmp_path)
+    with (
+        store.writing(),
+        pytest.raises(UserError, match="another apprentice bench"),
+        Store(tmp_path).writing(),
+    ):
+        pass
+    store.save_suite({"name": "one"})
+    store.save_suite({"name": "one", "grid": {}})
+    with pytest.raises(UserError, match="suite 'one'"):
+        store.save_suite({"name": "two"})

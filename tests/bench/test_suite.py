@@ -1,0 +1,117 @@
+"""Suite files: the shipped ones load, and a mistake is refused in one line before anything runs."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from apprentice.bench import load_suite, shipped
+from apprentice.bench.suite import Cell
+from apprentice.errors import UserError
+from test_cli import assert_user_error, run_cli
+
+GOOD = """
+name = "tiny"
+title = "a tiny imitation suite"
+kind = "imitation"
+
+[grid]
+task = ["CartPole-v1"]
+learner = ["bc", "gail"]
+demos = [1, 2]
+seed = [0, 1]
+
+[quick]
+seed = [0]
+
+[settings.gail]
+steps = 2048
+set = ["learner.n_steps=64", "disc_updates=2"]
+
+[[peers]]
+lib = "imitation"
+learners = ["gail"]
+demos = [1]
+"""
+
+
+def write(tmp_path: Path, text: str) -> Path:
+    path = tmp_path / "suite.toml"
+    path.write_text(text)
+    return path
+
+
+def test_every_shipped_suite_loads() -> None:
+    names = shipped()
+    assert {"classic-imitation", "noop"} <= set(names)
+    for name in names:
+        suite = load_suite(name)
+        assert suite.cells(), name
+        assert suite.cells(quick=True), name
+
+
+def test_grid_expands_with_quick_seeds_and_peers(tmp_path: Path) -> None:
+    suite = load_suite(write(tmp_path, GOOD))
+    cells = suite.cells()
+    assert len(cells) == 8  # 1 task x 2 learners x 2 demos x 2 seeds
+    assert len(suite.cells(quick=True)) == 4
+    assert len(suite.cells(seeds=[0, 1, 2])) == 12
+    with_peer = suite.cells(peers=["imitation"])
+    peer = [c for c in with_peer if c.params["lib"] == "imitation"]
+    assert len(peer) == 2 and all(
+        c.params["learner"] == "gail" and c.params["demos"] == 1 for c in peer
+    )
+    gail = next(c for c in cells if c.params["learner"] == "gail")
+    assert gail.settings == {"steps": 2048, "set": ["learner.n_steps=64", "disc_updates=2"]}
+    assert next(c for c in cells if c.params["learner"] == "bc").settings == {}
+    # keys: the grid point and settings, never the suite's name; distinct per cell
+    assert len({c.key for c in with_peer}) == len(with_peer)
+    renamed = Cell("other", gail.kind, gail.params, gail.settings)
+    assert renamed.key == gail.key
+    assert gail.label == "CartPole-v1 gail demos=1 seed=0"
+
+
+@pytest.mark.parametrize(
+    ("change", "message"),
+    [
+        (('task = ["CartPole-v1"]', 'task = ["CartPol-v1"]'), "task 'CartPol-v1'"),
+        (('learner = ["bc", "gail"]', 'learner = ["bc", "gial"]'), "learner 'gial'"),
+        (('title = "a tiny imitation suite"', 'titel = "x"'), "unknown field 'titel'"),
+        (("seed = [0, 1]", "seeds = [0, 1]"), "unknown axis 'seeds'"),
+        (("steps = 2048", "stepz = 2048"), "unknown field 'stepz'"),
+        (('"disc_updates=2"', '"disc_updatez=2"'), "no field 'disc_updatez'"),
+        (('"learner.n_steps=64"', '"learner.n_stepz=64"'), "no field 'n_stepz'"),
+        (('kind = "imitation"', 'kind = "imitatoin"'), "unknown kind 'imitatoin'"),
+        (("demos = [1, 2]", 'demos = ["one"]'), "'one' is not a int"),
+        (('learners = ["gail"]', 'learners = ["gail=smile"]'), "imitation has no 'smile'"),
+        (('learners = ["gail"]', 'learners = ["airl"]'), "'airl' is not in the grid"),
+        (("[quick]", "[quick"), "not valid TOML"),
+    ],
+)
+def test_a_bad_suite_is_refused_in_one_line(
+    tmp_path: Path, change: tuple[str, str], message: str
+) -> None:
+    old, new = change
+    assert old in GOOD
+    path = write(tmp_path, GOOD.replace(old, new, 1))
+    with pytest.raises(UserError, match=message.replace("(", r"\(")):
+        load_suite(path)
+
+
+def test_the_cli_refuses_a_bad_suite_before_anything_runs(tmp_path: Path) -> None:
+    path = write(tmp_path, GOOD.replace('task = ["CartPole-v1"]', 'task = ["CartPol-v1"]'))
+    out = tmp_path / "out"
+    line = assert_user_error(run_cli("bench", path, "--out", out, cwd=tmp_path))
+    assert "suite.toml" in line and "CartPol-v1" in line
+    assert not out.exists()  # nothing was started or written
+    line = assert_user_error(run_cli("bench", "no-such-suite", cwd=tmp_path))
+    assert "classic-imitation" in line  # the shipped suites are listed
+    line = assert_user_error(run_cli("bench", "noop", "--seeds", "0,x", cwd=tmp_path))
+    assert "--seeds" in line
+
+
+def test_bench_list_names_the_shipped_suites(tmp_path: Path) -> None:
+    proc = run_cli("bench", "list", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    assert "classic-imitation" in proc.stdout and "noop" in proc.stdout
