@@ -24,7 +24,7 @@ retries = {retries}
 
 [grid]
 learner = {learners}
-seed = [0, 1, 2, 3, 4, 5, 6, 7]
+seed = [0, 1, 2, 3, 4, 5]
 
 [settings.ok]
 sleep = {sleep}
@@ -61,7 +61,7 @@ def wait_for_records(out: Path, n: int, proc: subprocess.Popen, timeout: float =
 
 
 def test_a_killed_run_resumes_and_failed_cells_are_recorded(tmp_path: Path) -> None:
-    path, out = suite(tmp_path, ["ok", "bad"], 0.3), tmp_path / "out"
+    path, out = suite(tmp_path, ["ok", "bad"], 0.25), tmp_path / "out"
     proc = subprocess.Popen(
         bench(path, "--out", out, "--workers", "1"),
         env=ENV,
@@ -78,7 +78,7 @@ def test_a_killed_run_resumes_and_failed_cells_are_recorded(tmp_path: Path) -> N
         proc.wait()
     before = (out / "records.jsonl").read_bytes()
     kept = lines(out)
-    assert 3 <= len(kept) < 16
+    assert 3 <= len(kept) < 12
     assert len({r["key"] for r in kept}) == len(kept)
 
     done = subprocess.run(
@@ -95,15 +95,15 @@ def test_a_killed_run_resumes_and_failed_cells_are_recorded(tmp_path: Path) -> N
     assert after.startswith(whole)  # nothing written before is lost or changed
     records = lines(out)
     ok = [r for r in records if r["status"] == "ok"]
-    assert sorted(r["cell"]["seed"] for r in ok) == list(range(8))  # each ok cell exactly once
+    assert sorted(r["cell"]["seed"] for r in ok) == list(range(6))  # each ok cell exactly once
     assert all(r["cell"]["learner"] == "ok" for r in ok)
     failed = {r["key"]: r for r in records if r["status"] == "failed"}
-    assert len(failed) == 8
+    assert len(failed) == 6
     assert all("fails on purpose" in r["error"] for r in failed.values())
     for r in ok:
-        assert r["wall_s"] >= 0.3 and r["versions"]["apprentice"] and r["host"]
+        assert r["wall_s"] >= 0.25 and r["versions"]["apprentice"] and r["host"]
     summary = done.stdout.strip().splitlines()[-1]
-    assert "(8 failed)" in summary and "already in" in summary
+    assert "(6 failed)" in summary and "already in" in summary
 
 
 def _free_port() -> int:
@@ -217,12 +217,17 @@ def test_a_suite_on_a_cluster_survives_losing_a_node(tmp_path: Path) -> None:
             stderr=subprocess.PIPE,
             text=True,
         )
-        wait_for_records(out, 2, proc)
+        deadline = time.monotonic() + 90
+        while len({r["node"] for r in lines(out)}) < 2:  # both nodes have run a cell
+            assert proc.poll() is None, proc.communicate()
+            assert time.monotonic() < deadline, "the second node ran no cell"
+            time.sleep(0.05)
         os.kill(raylets[0], signal.SIGKILL)  # the second node goes, mid-suite
+        assert len(lines(out)) < 6
         _, stderr = proc.communicate(timeout=180)
         assert proc.returncode == 0, stderr
         records = lines(out)
-        assert sorted(r["cell"]["seed"] for r in records) == list(range(8))  # each exactly once
+        assert sorted(r["cell"]["seed"] for r in records) == list(range(6))  # each exactly once
         assert all(r["status"] == "ok" for r in records)
         assert len({r["node"] for r in records}) == 2  # both nodes ran cells
         again = subprocess.run(

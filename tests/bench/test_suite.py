@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -115,3 +117,10 @@ def test_bench_list_names_the_shipped_suites(tmp_path: Path) -> None:
     proc = run_cli("bench", "list", cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
     assert "classic-imitation" in proc.stdout and "noop" in proc.stdout
+
+
+def test_every_shipped_suite_loads_in_a_fresh_interpreter() -> None:
+    # what `apprentice bench NAME` does first: nothing imported before but the bench package
+    code = "from apprentice.bench import load_suite, shipped\nfor n in shipped(): load_suite(n)"
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr

@@ -594,6 +594,7 @@ def _check_measuring(suite: Suite, where: str) -> None:
 
 
 def _check_expert(suite: Suite, where: str) -> None:
+    import apprentice.runs  # noqa: F401  (registers every algorithm)
     from apprentice import registry
 
     _check_measuring(suite, where)
