@@ -14,8 +14,6 @@ import sys
 import time
 from pathlib import Path
 
-import pytest
-
 SUITE = """
 name = "executor-test"
 title = "cells that sleep, and cells that fail"
@@ -174,7 +172,6 @@ def _ray(*args: str, second: bool = False) -> None:
     subprocess.run(cmd, env=env, check=True, capture_output=True, timeout=120)
 
 
-@pytest.mark.skipif(not Path("/proc").is_dir(), reason="finds the nodes' processes in /proc")
 def test_a_suite_on_a_cluster_survives_losing_a_node(tmp_path: Path) -> None:
     port = _free_port()
     started: set[int] = set()

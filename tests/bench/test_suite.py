@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from apprentice.bench import load_suite, shipped
+from apprentice.bench import load_suite
 from apprentice.bench.suite import Cell
 from apprentice.errors import UserError
 from test_cli import assert_user_error, run_cli
@@ -42,15 +42,6 @@ def write(tmp_path: Path, text: str) -> Path:
     path = tmp_path / "suite.toml"
     path.write_text(text)
     return path
-
-
-def test_every_shipped_suite_loads() -> None:
-    names = shipped()
-    assert {"classic-imitation", "noop"} <= set(names)
-    for name in names:
-        suite = load_suite(name)
-        assert suite.cells(), name
-        assert suite.cells(quick=True), name
 
 
 def test_grid_expands_with_quick_seeds_and_peers(tmp_path: Path) -> None:
@@ -121,6 +112,13 @@ def test_bench_list_names_the_shipped_suites(tmp_path: Path) -> None:
 
 def test_every_shipped_suite_loads_in_a_fresh_interpreter() -> None:
     # what `apprentice bench NAME` does first: nothing imported before but the bench package
-    code = "from apprentice.bench import load_suite, shipped\nfor n in shipped(): load_suite(n)"
+    code = (
+        "from apprentice.bench import load_suite, shipped\n"
+        "names = shipped()\n"
+        "assert {'classic-imitation', 'imitation', 'irl-evd', 'noop'} <= set(names)\n"
+        "for n in names:\n"
+        "    suite = load_suite(n)\n"
+        "    assert suite.cells() and suite.cells(quick=True), n\n"
+    )
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert done.returncode == 0, done.stderr

@@ -145,18 +145,7 @@ def run_suite(
         for lib, python in (peers or {}).items():
             env[kinds.PEER_PYTHON.format(lib=lib.upper().replace("-", "_"))] = python
         os.environ.update({k: v for k, v in env.items() if k.startswith("APPRENTICE_PEER")})
-        init: dict[str, Any] = {
-            "include_dashboard": False,
-            "logging_level": "ERROR",
-            "log_to_driver": False,
-            "runtime_env": {"env_vars": env},
-        }
-        if address:
-            init["address"] = address
-        else:  # a new Ray of our own, never one a `ray start` left running
-            init["address"] = "local"
-            init["num_cpus"] = workers or os.cpu_count() or 1
-        ray.init(**init)
+        start_ray(ray, address, workers, env)
         try:
             failed = _drive(ray, suite, kind, todo, store, progress=progress, echo=echo)
         finally:
@@ -164,6 +153,30 @@ def run_suite(
     return Outcome(
         len(cells), len(cells) - len(todo), len(todo), failed, time.perf_counter() - start
     )
+
+
+def start_ray(ray: Any, address: str | None, workers: int | None, env: Mapping[str, str]) -> None:
+    """Connect to the cluster at ``address``, or start a Ray of our own on ``workers`` CPUs.
+
+    Its workers run with ``env``: on a cluster through a runtime env; on a Ray of our own by
+    inheritance, set while Ray starts its raylet (a second faster, measured: a runtime env made
+    each start about 1 s slower here).
+    """
+    init: dict[str, Any] = {"include_dashboard": False, "logging_level": "ERROR"}
+    init["log_to_driver"] = False
+    if address:
+        ray.init(address=address, runtime_env={"env_vars": dict(env)}, **init)
+        return
+    saved = {k: os.environ.get(k) for k in env}
+    os.environ.update(env)
+    try:  # a new Ray of our own, never one a `ray start` left running
+        ray.init(address="local", num_cpus=workers or os.cpu_count() or 1, **init)
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
 
 
 def _drive(

@@ -276,9 +276,9 @@ def run_tune(args: TuneArgs, out: str | Path) -> TuneResult:
     folder = Path(out)
     if folder.exists() and any(folder.iterdir()):
         raise UserError(f"{folder} is not empty; give another --out")
-    if not args.address:  # a local Ray listens on the loopback address only
-        from apprentice.bench.executor import LOOPBACK
+    from apprentice.bench.executor import LOOPBACK, start_ray
 
+    if not args.address:  # a local Ray listens on the loopback address only
         os.environ.setdefault(LOOPBACK, "0")
     try:
         import ray
@@ -292,20 +292,9 @@ def run_tune(args: TuneArgs, out: str | Path) -> TuneResult:
     optuna.logging.set_verbosity(optuna.logging.WARNING)  # the study's lines are Tune's to show
     space = search_space(args.algo)
     start = time.perf_counter()
-    init: dict[str, Any] = {
-        "include_dashboard": False,
-        "logging_level": "ERROR",
-        "log_to_driver": False,
-        "runtime_env": {"env_vars": {"OMP_NUM_THREADS": "1", "APPRENTICE_QUIET": "1"}},
-    }
-    if args.address:
-        init["address"] = args.address
-    else:  # a new Ray of our own, never one a `ray start` left running
-        init["address"] = "local"
-        init["num_cpus"] = args.workers or os.cpu_count() or 1
     os.environ.setdefault("RAY_AIR_NEW_OUTPUT", "0")
     os.environ["TUNE_DISABLE_AUTO_CALLBACK_LOGGERS"] = "1"
-    ray.init(**init)
+    start_ray(ray, args.address, args.workers, {"OMP_NUM_THREADS": "1", "APPRENTICE_QUIET": "1"})
     folder.mkdir(parents=True, exist_ok=True)
     try:
         seeds = [args.seed + 1 + i for i in range(args.confirm)]
