@@ -7,6 +7,7 @@ from __future__ import annotations
 import contextlib
 import json
 import os
+import shutil
 import signal
 import socket
 import subprocess
@@ -168,7 +169,10 @@ def _ray(*args: str, second: bool = False) -> None:
         cmd = [sys.executable, "-c", SECOND_NODE, *args]
         env = {k: v for k, v in CLUSTER_ENV.items() if k != "RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER"}
     else:
-        cmd, env = [str(Path(sys.executable).with_name("ray")), *args], CLUSTER_ENV
+        beside = Path(sys.executable).with_name("ray")  # the venv's, else the one on PATH
+        ray = str(beside) if beside.is_file() else shutil.which("ray")
+        assert ray, "the ray command is not installed: pip install -e '.[test]'"
+        cmd, env = [ray, *args], CLUSTER_ENV
     subprocess.run(cmd, env=env, check=True, capture_output=True, timeout=120)
 
 
