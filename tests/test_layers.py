@@ -28,7 +28,7 @@ LAYERS: dict[str, int] = {
 }
 """Package (or top-level module) -> layer; a module imports from its layer and those below."""
 SIDEWAYS: dict[str, set[str]] = {
-    "envs": set(),
+    "envs": {"nn"},  # a saved policy can play a team of the pursuit game
     "nn": set(),
     "data": {"envs"},
     "rewards": {"nn", "data"},

@@ -6,8 +6,12 @@ windows) on a grid; rules in :class:`PursuitConfig` and :meth:`PursuitGame.step`
 - :class:`PursuitEvasionEnv`: a Gymnasium env for one team against a fixed opponent;
 - :class:`PursuitVectorEnv`: many games stepped at once in NumPy, what
   ``gymnasium.make_vec("apprentice/PursuitEvasion-v0", num_envs=n)`` gives;
-- :func:`parallel_env`: a PettingZoo ``ParallelEnv`` with every player an agent (needs
-  ``pettingzoo``, extra ``multiagent``).
+- :func:`parallel_env`: a PettingZoo ``ParallelEnv`` with every player an agent, or one team's
+  players against the other team played inside (needs ``pettingzoo``, extra ``multiagent``).
+
+Either team can be played by a scripted strategy, a saved policy or a mixture of them
+(:mod:`~apprentice.envs.pursuit.players`); :func:`best_response` solves Team Human's exact best
+response to a fixed computer team (:mod:`~apprentice.envs.pursuit.exact`).
 """
 
 from __future__ import annotations
@@ -15,6 +19,7 @@ from __future__ import annotations
 from typing import Any
 
 from apprentice.envs.pursuit.envs import PursuitEvasionEnv, PursuitVectorEnv
+from apprentice.envs.pursuit.exact import BestResponse, best_response
 from apprentice.envs.pursuit.game import (
     ACTIONS,
     ORIENTATIONS,
@@ -22,6 +27,7 @@ from apprentice.envs.pursuit.game import (
     PursuitGame,
     observation_names,
 )
+from apprentice.envs.pursuit.players import Player, ego_observations, team_player
 from apprentice.envs.pursuit.strategies import (
     COMPUTER_STRATEGIES,
     HUMAN_STRATEGIES,
@@ -40,6 +46,8 @@ def parallel_env(config: PursuitConfig | None = None, **kwargs: Any) -> Any:
 
 __all__ = [
     "ACTIONS",
+    "BestResponse",
+    "Player",
     "COMPUTER_STRATEGIES",
     "HUMAN_STRATEGIES",
     "ORIENTATIONS",
@@ -47,9 +55,12 @@ __all__ = [
     "PursuitEvasionEnv",
     "PursuitGame",
     "PursuitVectorEnv",
+    "best_response",
     "chase",
     "collaborative",
+    "ego_observations",
     "evader",
     "observation_names",
     "parallel_env",
+    "team_player",
 ]

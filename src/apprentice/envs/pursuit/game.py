@@ -97,17 +97,28 @@ class PursuitConfig:
     """Time limit: when it passes, Team Computer wins (the episode is truncated)."""
     starts: tuple[tuple[int, int, int], ...] | None = None
     """Fixed start ``(x, y, orientation)`` of every player (humans first); None: random."""
-    computer: str = "chase"
-    """Team Computer's strategy: ``chase`` (the pursuit-game thesis: each takes the shortest path to its
-    nearest human) or ``collaborative`` (one baits, the others close in from outside the
-    human's window, as its Figure 3.1)."""
-    human: str = "evader"
-    """Team Human's strategy when the learner plays Team Computer (``team="computer"``)."""
+    computer: str | tuple[str, ...] = "chase"
+    """Who plays Team Computer when the agent does not: ``chase`` (the pursuit-game thesis: each
+    takes the shortest path to its nearest human), ``collaborative`` (one baits, the others close
+    in from outside the human's window, as its Figure 3.1), the folder of a saved policy, or a
+    list of those (a fictitious-play mixture: each game draws one member); see
+    :mod:`apprentice.envs.pursuit.players`."""
+    human: str | tuple[str, ...] = "evader"
+    """Who plays Team Human when the agent plays Team Computer: ``evader``, a saved policy's
+    folder, or a list of those."""
     team: str = "human"
     """The team the Gymnasium env's agent plays: ``human`` or ``computer``."""
     joint_action: bool = False
     """Give the Gymnasium env one ``Discrete(4**n)`` action (the team's joint action) instead of
     ``MultiDiscrete([4] * n)``, for learners like DQN that need Discrete actions."""
+    decentralised: bool = False
+    """Each player of the agent's team is an agent of its own, acting on its own view (the
+    observation with itself first, plus a one-hot of its place in the team) with ``Discrete(4)``
+    actions, one policy shared by all (as MAPPO/IPPO). The vector env's ``num_envs`` sub-envs are
+    then ``num_envs / team size`` games, one sub-env per player, each paid the team's reward."""
+    greedy_opponent: bool = True
+    """A saved policy playing the other team plays its most likely actions; False: it samples them,
+    one draw per game and step from that game's generator."""
     _speeds: tuple[int, ...] = field(init=False, repr=False, compare=False)
     _windows: tuple[tuple[int, int], ...] = field(init=False, repr=False, compare=False)
     _goals: tuple[tuple[int, int], ...] = field(init=False, repr=False, compare=False)
@@ -162,6 +173,12 @@ class PursuitConfig:
                 raise UserError("PursuitConfig.starts: a player starts on a goal")
         if nh + nc + (0 if self.random_goals else len(set(goals))) > self.width * self.height:
             raise UserError("PursuitConfig: more players and goals than cells")
+        for name in ("computer", "human"):
+            value = getattr(self, name)
+            if isinstance(value, list | tuple):
+                object.__setattr__(self, name, tuple(str(v) for v in value))
+            elif not isinstance(value, str):
+                object.__setattr__(self, name, str(value))
         if self.team not in ("human", "computer"):
             raise UserError(f"PursuitConfig.team: {self.team!r} is not 'human' or 'computer'")
         object.__setattr__(self, "_speeds", speeds)
@@ -496,21 +513,28 @@ class PursuitGame:
         """
         if self._obs is not None:
             return self._obs
-        nh = self.config.n_humans
-        h, c = slice(0, nh), slice(nh, None)
-        per_player = np.concatenate(
-            [self.pos, self.theta[..., None], (self.status == CAPTURED)[..., None]], axis=-1
-        ).reshape(self.n, -1)
-        per_human = np.concatenate(
-            [self.goals, (self.status[:, h] == HOME)[..., None]], axis=-1
-        ).reshape(self.n, -1)
-        to_goal = l1(self.pos[:, h], self.goals)
-        to_computers = l1(self.pos[:, h, None], self.pos[:, None, c]).reshape(self.n, -1)
-        self._obs = np.concatenate([per_player, per_human, to_goal, to_computers], axis=1).astype(
-            np.float32
-        )
+        self._obs = encode(self.config, self.pos, self.theta, self.status, self.goals)
         self._obs.flags.writeable = False
         return self._obs
+
+
+def encode(
+    config: PursuitConfig,
+    pos: np.ndarray,
+    theta: np.ndarray,
+    status: np.ndarray,
+    goals: np.ndarray,
+) -> np.ndarray:
+    """The observations of states given as arrays (see :meth:`PursuitGame.observe`)."""
+    n, nh = len(pos), config.n_humans
+    h, c = slice(0, nh), slice(nh, None)
+    per_player = np.concatenate(
+        [pos, theta[..., None], (status == CAPTURED)[..., None]], axis=-1
+    ).reshape(n, -1)
+    per_human = np.concatenate([goals, (status[:, h] == HOME)[..., None]], axis=-1).reshape(n, -1)
+    to_goal = l1(pos[:, h], goals)
+    to_computers = l1(pos[:, h, None], pos[:, None, c]).reshape(n, -1)
+    return np.concatenate([per_player, per_human, to_goal, to_computers], axis=1).astype(np.float32)
 
 
 def observation_names(config: PursuitConfig) -> list[str]:

@@ -5,6 +5,12 @@ Agents ``human_0 .. human_{n_H-1}`` and ``computer_0 .. computer_{n_C-1}``, each
 the pursuit-game thesis's §3.1). Rewards are each player's own (see :meth:`PursuitGame.step`). A player leaves
 ``agents`` after the step in which it is captured or reaches its goal (``terminated``); when a
 team wins, every remaining player is terminated; when time runs out, truncated.
+
+``agents="human"`` (or ``"computer"``) makes only that team's players agents; the other team is
+played inside the env by the config's ``computer`` (or ``human``) player, a scripted strategy or
+a saved policy (:mod:`apprentice.envs.pursuit.players`), drawing from the env's generator as the
+Gymnasium envs do, so a seed gives the same game in all three views. ``infos[agent]["actions"]``
+holds every player's action of the step, humans first.
 """
 
 from __future__ import annotations
@@ -18,7 +24,13 @@ from pettingzoo import ParallelEnv
 
 from apprentice.envs.pursuit import render
 from apprentice.envs.pursuit.envs import make_config
-from apprentice.envs.pursuit.game import ACTIVE, PursuitConfig, PursuitGame, observation_bounds
+from apprentice.envs.pursuit.game import (
+    ACTIVE,
+    PursuitConfig,
+    PursuitGame,
+    observation_bounds,
+)
+from apprentice.envs.pursuit.players import Player, team_player
 from apprentice.errors import UserError
 
 
@@ -32,14 +44,27 @@ class PursuitParallelEnv(ParallelEnv[str, np.ndarray, int]):  # type: ignore[mis
     }
 
     def __init__(
-        self, config: PursuitConfig | None = None, render_mode: str | None = None, **overrides: Any
+        self,
+        config: PursuitConfig | None = None,
+        render_mode: str | None = None,
+        agents: str = "all",
+        opponent: Any = None,
+        **overrides: Any,
     ) -> None:
         self.config = make_config(config, overrides)
         self.render_mode = render_mode
+        if agents not in ("all", "human", "computer"):
+            raise UserError(f"parallel_env: agents={agents!r} is not 'all', 'human' or 'computer'")
         nh, nc = self.config.n_humans, self.config.n_computers
-        self.possible_agents = [f"human_{i}" for i in range(nh)] + [
-            f"computer_{j}" for j in range(nc)
-        ]
+        self.opponent: Player | None = None
+        if agents != "all":
+            other = "computer" if agents == "human" else "human"
+            self.opponent = team_player(self.config, other, opponent)
+        self.possible_agents = (
+            [f"human_{i}" for i in range(nh)] if agents in ("all", "human") else []
+        ) + ([f"computer_{j}" for j in range(nc)] if agents in ("all", "computer") else [])
+        self.team = agents
+        self._all_players = [f"human_{i}" for i in range(nh)] + [f"computer_{j}" for j in range(nc)]
         self.agents: list[str] = []
         low, high = observation_bounds(self.config)
         self._obs_space = spaces.Box(low, high, dtype=np.float32)
@@ -63,6 +88,8 @@ class PursuitParallelEnv(ParallelEnv[str, np.ndarray, int]):  # type: ignore[mis
         if seed is not None or not self.agents:
             self._rng = seeding.np_random(seed)[0] if seed is not None else self._rng
         self.game.reset(np.array([0]), [self._rng])
+        if self.opponent is not None and self.opponent.draws_at_start:
+            self.opponent.start(np.array([0]), np.array([self._rng.random()]))
         self.agents = list(self.possible_agents)
         self.scores[:] = 0.0
         obs = self.game.observe()[0]
@@ -82,16 +109,23 @@ class PursuitParallelEnv(ParallelEnv[str, np.ndarray, int]):  # type: ignore[mis
         if missing:
             raise UserError(f"pursuit: no action for {', '.join(missing)}")
         every = np.array(
-            [int(actions.get(a, 0)) if a in self.agents else 0 for a in self.possible_agents]
+            [int(actions.get(a, 0)) if a in self.agents else 0 for a in self._all_players]
         )
         nh = self.config.n_humans
+        if self.opponent is not None:
+            u = np.array([self._rng.random()]) if self.opponent.stochastic else None
+            theirs = np.asarray(self.opponent.act(self.game.observe(), u), dtype=np.int64)[0]
+            if self.team == "human":
+                every[nh:] = theirs
+            else:
+                every[:nh] = theirs
         result = self.game.step(every[None, :nh], every[None, nh:])
         rewards = np.concatenate([result.human_rewards[0], result.computer_rewards[0]])
         self.scores += rewards
         over = bool(result.terminated[0]) or bool(result.truncated[0])
         obs = self.game.observe()[0]
         winner = int(self.game.winner[0])
-        index = {a: i for i, a in enumerate(self.possible_agents)}
+        index = {a: i for i, a in enumerate(self._all_players)}
         out_of_play = {a: self.game.status[0, index[a]] != ACTIVE for a in self.agents}
         terms = {a: bool(out_of_play[a] or result.terminated[0]) for a in self.agents}
         truncs = {a: bool(result.truncated[0]) and not terms[a] for a in self.agents}
@@ -100,7 +134,7 @@ class PursuitParallelEnv(ParallelEnv[str, np.ndarray, int]):  # type: ignore[mis
             {a: float(rewards[index[a]]) for a in self.agents},
             terms,
             truncs,
-            {a: {"winner": winner} for a in self.agents},
+            {a: {"winner": winner, "actions": every.copy()} for a in self.agents},
         )
         self.agents = [] if over else [a for a in self.agents if not terms[a]]
         return step_out
