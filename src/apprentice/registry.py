@@ -56,6 +56,8 @@ class Task:
     env_id: str
     """The environment to learn in (its spaces match the demonstrations')."""
     demos: Dataset
+    env_kwargs: Mapping[str, Any] = field(default_factory=dict)
+    """Keyword arguments of the environment (``--env-set``; the pursuit game's opponent, say)."""
     """The demonstrations."""
     seed: int
     """Seed of everything random in the algorithm."""

@@ -115,6 +115,63 @@ def test_keyboard_maps_arrow_keys(monkeypatch):
         pygame.display.quit()
 
 
+def test_two_people_share_the_keyboard_on_a_two_player_team(monkeypatch):
+    monkeypatch.setenv("SDL_VIDEODRIVER", "dummy")
+    import gymnasium as gym
+    import pygame
+
+    pygame.display.init()
+    try:
+        pygame.display.set_mode((10, 10))
+        keys = Keyboard(KEYMAPS[PURSUIT])
+        env = gym.make(PURSUIT, team="computer")  # two computers: arrows and w/a/d/s
+        for key in (pygame.K_a, pygame.K_d, pygame.K_UP):  # the second player changes its mind
+            pygame.event.post(pygame.event.Event(pygame.KEYDOWN, key=key))
+        assert keys(env, None) == [3, 2]  # the step waits for both players, in either order
+    finally:
+        pygame.display.quit()
+
+
+def test_play_seats_a_person_on_the_computer_team_and_records_both_teams(tmp_path):
+    from apprentice.envs.pursuit import chase
+    from apprentice.runs.teams import team_demos
+
+    config = PursuitConfig()
+    stand_in = chase(config)  # a scripted stand-in for a person playing both computers
+    out = tmp_path / "computer-games"
+    play(
+        PURSUIT,
+        record=out,
+        episodes=3,
+        seed=0,
+        source=lambda env, obs: stand_in(obs[None])[0],
+        render=False,
+        env_kwargs={"team": "computer"},
+    )
+    data = load_dataset(out)
+    assert data.metadata.action_space == gym_multidiscrete([4, 4])
+    scripted_human = evader(config)
+    humans = team_demos(data, "human", config)
+    computers = team_demos(data, "computer", config)
+    assert len(humans) == len(computers) == 3
+    for game, h, c in zip(data, humans, computers, strict=True):
+        played = np.stack([info["actions"] for info in game.infos])
+        np.testing.assert_array_equal(played[:, 1:], game.actions)  # the person's moves
+        np.testing.assert_array_equal(played[:, :1], scripted_human(game.obs[:-1]))  # the evader's
+        np.testing.assert_array_equal(h.actions, played[:, :1])
+        np.testing.assert_array_equal(c.actions, game.actions)
+        np.testing.assert_allclose(c.rewards, game.rewards)
+        assert h.infos[-1]["won"] != game.infos[-1]["won"]  # one team's win is the other's loss
+    shared = team_demos(data, "computer", config, decentralised=True)
+    assert len(shared) == 6 and shared.metadata.action_space.n == 4
+
+
+def gym_multidiscrete(nvec):
+    from gymnasium import spaces
+
+    return spaces.MultiDiscrete(nvec)
+
+
 def test_unplayable_env_is_a_clear_error():
     with pytest.raises(UserError, match="no keys are defined for Pendulum-v1"):
         play("Pendulum-v1", render=False)

@@ -77,14 +77,17 @@ def _one_trajectory(expert: Policy, seed: int = 0) -> Dataset:
 
 
 def test_dagger_beats_bc_from_one_trajectory(ppo_cartpole: Policy) -> None:
-    # One of the PPO expert's episodes from which BC alone falls short (4 of the 8 episodes
-    # seeded 0-7 leave BC below 0.7; this is the first of them).
-    demos = _one_trajectory(ppo_cartpole, seed=1)
+    # The first of the PPO expert's episodes seeded 0-7 from which BC alone falls short (about
+    # half of them do; which ones depends on the machine's floating point, through the expert).
     env = gym.make_vec("CartPole-v1", num_envs=8)
-    meta = demos.metadata
-    bc = BC(meta.observation_space, meta.action_space, seed=0)
-    bc.fit(demos, progress=False)
-    bc_score = evaluate(bc.policy, env, 20, seed=1, deterministic=True, references=CARTPOLE)
+    for episode_seed in range(8):
+        demos = _one_trajectory(ppo_cartpole, seed=episode_seed)
+        meta = demos.metadata
+        bc = BC(meta.observation_space, meta.action_space, seed=0)
+        bc.fit(demos, progress=False)
+        bc_score = evaluate(bc.policy, env, 20, seed=1, deterministic=True, references=CARTPOLE)
+        if bc_score.normalized is not None and bc_score.normalized < 0.7:
+            break
     scores: list[float] = []
 
     def score(index: int, policy: Policy, info: dict) -> None:

@@ -113,24 +113,28 @@ def test_ppo_learns_pendulum():
     assert result.mean_return >= -400  # a random policy scores about -1200
 
 
-def test_reward_fn_replaces_the_env_reward(cartpole_learner):
-    # pays for being to the left (and for staying alive while there): the cart should drift left
-    def reward_fn(obs, actions, next_obs, terminated):
-        return (1.0 - next_obs[:, 0]).astype(np.float32)
+def test_reward_fn_replaces_the_env_reward():
+    # pays for being to the left (or, mirrored, to the right): the cart drifts that way
+    def shaped(sign):
+        return lambda obs, actions, next_obs, terminated: (1.0 + sign * next_obs[:, 0]).astype(
+            np.float32
+        )
 
     logged = []
     learner = PPO(PPOConfig(), seed=0)
     policy = learner.learn(
         "CartPole-v1",
         CARTPOLE_STEPS,
-        reward_fn=reward_fn,
+        reward_fn=shaped(-1.0),
         callback=lambda _, m: logged.append(m),
         progress=False,
     )
-    x_shaped = cart_positions(policy)
-    x_env = cart_positions(cartpole_learner.policy)
-    assert x_shaped.mean() < -0.4 and (x_shaped < -0.5).mean() > 0.3
-    assert abs(x_env.mean()) < 0.2 and (x_env < -0.5).mean() < 0.1
+    right = PPO(PPOConfig(), seed=0).learn(
+        "CartPole-v1", CARTPOLE_STEPS, reward_fn=shaped(1.0), progress=False
+    )
+    x_left, x_right = cart_positions(policy), cart_positions(right)
+    assert x_left.mean() < -0.4 and (x_left < -0.5).mean() > 0.3
+    assert x_right.mean() > 0.4 and (x_right > 0.5).mean() > 0.3
     # the logged returns stay the env's: CartPole pays 1 per step
     with_episodes = [m for m in logged if "episode_return" in m]
     assert with_episodes

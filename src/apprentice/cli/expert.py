@@ -12,6 +12,7 @@ import typer
 from apprentice import registry
 from apprentice.cli.common import (
     EnvId,
+    EnvOptions,
     JsonOut,
     Overrides,
     Overwrite,
@@ -19,6 +20,7 @@ from apprentice.cli.common import (
     RunSeed,
     check_json,
     console,
+    env_kwargs,
     err_console,
     print_fields,
     write_json,
@@ -89,6 +91,7 @@ def build() -> typer.Typer:
                 "instead of the env's reward; the evaluation still reports the env's return."
             ),
         ] = None,
+        env_set: EnvOptions = None,
         json_out: JsonOut = None,
         quiet: Quiet = False,
     ) -> None:
@@ -105,6 +108,7 @@ def build() -> typer.Typer:
             reward=None if reward is None else str(reward),
             checkpoint_every=checkpoint_every,
             eval_episodes=eval_episodes,
+            env_kwargs=env_kwargs(env_set),
         )
         try:
             result = train_expert(args, out, resume=resume, overwrite=overwrite, progress=not quiet)

@@ -6,7 +6,7 @@ from typing import Annotated, Any
 
 import typer
 
-from apprentice.cli.common import console
+from apprentice.cli.common import EnvOptions, console, env_kwargs
 
 
 def play(
@@ -19,10 +19,14 @@ def play(
         int | None, typer.Option(min=1, help="Stop after this many episodes (default: until Esc).")
     ] = None,
     seed: Annotated[int | None, typer.Option(help="Seed of the first episode.")] = None,
+    env_set: EnvOptions = None,
 ) -> None:
     """Play ENV at the keyboard (arrow keys); every finished episode is saved as it ends.
 
-    Esc, q, closing the window or Ctrl-C stops; only the episode in progress is lost.
+    Esc, q, closing the window or Ctrl-C stops; only the episode in progress is lost. In the
+    pursuit game `--env-set team=computer` seats you on Team Computer (against the evader, or
+    `--env-set human=POLICY`), and a team of two is played by two people on one keyboard
+    (arrows and w/a/d/s); every player's action is recorded, so the games teach both teams.
     """
     from apprentice.experts.play import KEYMAPS
     from apprentice.experts.play import play as play_env
@@ -41,6 +45,13 @@ def play(
             f"{len(trajectory)} steps{where}"
         )
 
-    done = play_env(env, record=record, episodes=episodes, seed=seed, on_episode=ended)
+    done = play_env(
+        env,
+        record=record,
+        episodes=episodes,
+        seed=seed,
+        on_episode=ended,
+        env_kwargs=env_kwargs(env_set),
+    )
     if record is not None:
         console.print(f"{len(done)} episodes recorded this session into {record}")

@@ -14,6 +14,7 @@ import typer
 
 from apprentice import registry
 from apprentice.cli.common import (
+    EnvOptions,
     JsonOut,
     Overrides,
     Overwrite,
@@ -21,6 +22,7 @@ from apprentice.cli.common import (
     RunSeed,
     check_json,
     console,
+    env_kwargs,
     print_fields,
     write_json,
 )
@@ -79,6 +81,7 @@ def _parameters(algorithm: Algorithm) -> list[inspect.Parameter]:
             None,
         ),
         _option("set_", Overrides, None),
+        _option("env_set", EnvOptions, None),
         _option("seed", RunSeed, None),
         _option("overwrite", Overwrite, False),
         _option(
@@ -127,6 +130,7 @@ def _command(algorithm: Algorithm) -> Any:
             seed=options["seed"],
             eval_episodes=options["eval_episodes"],
             steps=options.get("steps"),
+            env_kwargs=env_kwargs(options["env_set"]),
         )
         result = train_imitation(
             args,
@@ -149,6 +153,9 @@ def build() -> typer.Typer:
     for algorithm in registry.algorithms(*KINDS_TRAINED):
         panel = KINDS[algorithm.kind].split(":")[0].split(" (")[0]
         app.command(algorithm.name, rich_help_panel=panel)(_command(algorithm))
+    from apprentice.cli.teams import teams
+
+    app.command("teams", rich_help_panel="Two teams (the pursuit game)")(teams)
     names = ", ".join(registry.names(*KINDS_TRAINED))
 
     @app.command("config")

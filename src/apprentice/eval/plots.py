@@ -111,6 +111,38 @@ def curve(
     return _save(fig, plt, path)
 
 
+def win_matrix(
+    won: np.ndarray,
+    rows: Sequence[str],
+    cols: Sequence[str],
+    path: str | os.PathLike[str],
+    *,
+    title: str = "",
+    row_label: str = "Team Human",
+    col_label: str = "Team Computer",
+) -> Path:
+    """A heat map of ``won[i, j]``, the share of games row player ``i`` won against column ``j``."""
+    won = np.asarray(won, dtype=np.float64)
+    if won.shape != (len(rows), len(cols)) or not won.size:
+        raise UserError(f"win_matrix: {won.shape} win rates for {len(rows)} x {len(cols)} players")
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(1.6 + 1.0 * len(cols), 1.2 + 0.6 * len(rows)))
+    image = ax.imshow(won, cmap="RdYlGn", vmin=0.0, vmax=1.0, aspect="auto")
+    for i in range(len(rows)):
+        for j in range(len(cols)):
+            if np.isfinite(won[i, j]):
+                ax.text(j, i, f"{100 * won[i, j]:.0f}%", ha="center", va="center", fontsize=9)
+    ax.set_xticks(range(len(cols)), cols, rotation=30, ha="right")
+    ax.set_yticks(range(len(rows)), rows)
+    ax.set_xlabel(col_label)
+    ax.set_ylabel(row_label)
+    fig.colorbar(image, ax=ax, label=f"{row_label} win rate")
+    if title:
+        ax.set_title(title)
+    fig.tight_layout()
+    return _save(fig, plt, path)
+
+
 def driven_paths(episodes: Sequence[Any], path: str | os.PathLike[str], *, title: str = "") -> Path:
     """The Duckietown thesis's Figure 28: each episode's path drawn over its track, one panel per episode.
 

@@ -41,12 +41,22 @@ class KeyMap:
     keys: dict[str, Any]
     idle: Any = None
     help: str = ""
+    players: tuple[dict[str, int], ...] = ()
+    """Turn-based team games (the pursuit game): one key set per player of the team played, so
+    two people share one keyboard; a step is played once every player has chosen."""
 
 
 KEYMAPS: dict[str, KeyMap] = {
     "apprentice/PursuitEvasion-v0": KeyMap(
         {"up": [3], "left": [1], "right": [2], "down": [0]},
-        help="up: forward, left/right: turn 90 degrees, down: stay",
+        help="up: forward, left/right: turn 90 degrees, down: stay (a second player of the team: "
+        "w/a/d/s, a third: i/j/l/k); --env-set team=computer seats you on Team Computer",
+        players=(
+            {"up": 3, "left": 1, "right": 2, "down": 0},
+            {"w": 3, "a": 1, "d": 2, "s": 0},
+            {"i": 3, "j": 1, "l": 2, "k": 0},
+            {"t": 3, "f": 1, "h": 2, "g": 0},
+        ),
     ),
     "apprentice/SensorCar-v0": KeyMap(
         {"left": 1, "right": 2}, idle=0, help="left/right: turn (the car always moves forward)"
@@ -76,10 +86,37 @@ class Keyboard:
         self.pygame = pygame
         self.keymap = keymap
         self.codes = {pygame.key.key_code(name): action for name, action in keymap.keys.items()}
+        self.player_codes = [
+            {pygame.key.key_code(name): action for name, action in keys.items()}
+            for keys in keymap.players
+        ]
+
+    def _team(self, size: int) -> list[int] | None:
+        """One key per player of a team of ``size`` (any order; a player's last key counts)."""
+        pygame = self.pygame
+        if size > len(self.player_codes):
+            raise UserError(
+                f"apprentice play: keys for {len(self.player_codes)} players, not {size}"
+            )
+        chosen: dict[int, int] = {}
+        while len(chosen) < size:
+            event = pygame.event.wait()
+            if event.type == pygame.QUIT or (
+                event.type == pygame.KEYDOWN and event.key in (pygame.K_ESCAPE, pygame.K_q)
+            ):
+                return None
+            if event.type == pygame.KEYDOWN:
+                for p in range(size):
+                    if event.key in self.player_codes[p]:
+                        chosen[p] = self.player_codes[p][event.key]
+        return [chosen[p] for p in range(size)]
 
     def __call__(self, env: gym.Env[Any, Any], obs: Any) -> Any | None:
         """Wait for a mapped key (turn-based), or read the keys held now (real-time)."""
         pygame = self.pygame
+        nvec = getattr(getattr(env, "action_space", None), "nvec", None)
+        if self.player_codes and nvec is not None and len(nvec) > 1:
+            return self._team(len(nvec))
         while True:
             events = [pygame.event.wait()] if self.keymap.idle is None else pygame.event.get()
             for event in events:

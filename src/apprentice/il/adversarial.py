@@ -542,7 +542,7 @@ def _trainer(cls: type[Adversarial]) -> Callable[[AdversarialConfig, Task], Trai
         obs_space = task.demos.metadata.observation_space
         learner = task.learner or build_generator(config, task.seed, obs_space)
         log_dir = None if task.log is None or task.log.log_dir is None else str(task.log.log_dir)
-        env = make_vec(task.env_id, int(getattr(learner.config, "n_envs", 1)))
+        env = make_vec(task.env_id, int(getattr(learner.config, "n_envs", 1)), **task.env_kwargs)
         try:
             result = cls.train(
                 env,

@@ -373,7 +373,7 @@ def _trainer(
     def train(config: Any, task: Task) -> Trained:
         if task.expert is None:
             raise UserError(f"{config.algo} asks an expert to label the states its learner visits")
-        env = make_vec(task.env_id, config.n_envs)
+        env = make_vec(task.env_id, config.n_envs, **task.env_kwargs)
         try:
             result = run(
                 env,

@@ -370,10 +370,15 @@ class ACKTR(OnPolicyLearner):
             eta = trust_region_lr(lr, cfg.kl_clip, kfac.precondition())
             scale = eta / lr if lr > 0 else 0.0
             opt = self.optimizers[name]
-            for group in opt.param_groups:
-                for p in group["params"]:
-                    if p.grad is not None:
-                        p.grad.mul_(scale)
+            grads = [p.grad for g in opt.param_groups for p in g["params"] if p.grad is not None]
+            if not math.isfinite(scale) or not all(bool(torch.isfinite(g).all()) for g in grads):
+                # a degenerate factor (a batch of identical inputs, say) gives no usable step:
+                # skip it rather than write NaN into the network
+                out[f"effective_lr_{name}"] = 0.0
+                out[f"skipped_{name}"] = 1.0
+                continue
+            for grad in grads:
+                grad.mul_(scale)
             opt.step()
             out[f"effective_lr_{name}"] = eta
         with torch.no_grad():

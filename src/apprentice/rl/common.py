@@ -80,9 +80,11 @@ def check_spaces(vec: VectorEnv, policy_obs: gym.Space[Any], policy_act: gym.Spa
         )
 
 
-def check_env_id(env_id: str, obs: gym.Space[Any], act: gym.Space[Any], what: str) -> None:
-    """:func:`check_spaces` on one copy of ``env_id``; the error starts with ``what``."""
-    env = make_vec(env_id, 1)
+def check_env_id(
+    env_id: str, obs: gym.Space[Any], act: gym.Space[Any], what: str, **env_kwargs: Any
+) -> None:
+    """:func:`check_spaces` on one copy of ``env_id`` (made with ``env_kwargs``); the error starts with ``what``."""
+    env = make_vec(env_id, 1, **env_kwargs)
     try:
         check_spaces(env, obs, act)
     except UserError as exc:

@@ -58,9 +58,13 @@ class ExpertArgs:
     """Save a resumable checkpoint every this many env steps."""
     eval_episodes: int = 20
     """Episodes of the final evaluation."""
+    env_kwargs: dict[str, Any] = dataclasses.field(default_factory=dict)
+    """Keyword arguments of the environment (``--env-set``), e.g. the pursuit game's opponent."""
 
 
-def choose_preset(env_id: str, algo: str | None, preset: str) -> Preset:
+def choose_preset(
+    env_id: str, algo: str | None, preset: str, env_kwargs: dict[str, Any] | None = None
+) -> Preset:
     """The settings a run of ``algo`` (None: the best known) on ``env_id`` starts from.
 
     Looks at one copy of the env for its action space (the safe default's learner) and its
@@ -69,7 +73,7 @@ def choose_preset(env_id: str, algo: str | None, preset: str) -> Preset:
     """
     if algo is not None:
         registry.learner(algo)  # an unknown name is an error before any env is made
-    env = make_vec(env_id, 1)
+    env = make_vec(env_id, 1, **(env_kwargs or {}))
     try:
         horizon = env.spec.max_episode_steps if env.spec is not None else None
         chosen = resolve(
@@ -86,13 +90,18 @@ def choose_preset(env_id: str, algo: str | None, preset: str) -> Preset:
 
 
 def new_learner(
-    env_id: str, algo: str | None, preset: str, overrides: Sequence[str], seed: int
+    env_id: str,
+    algo: str | None,
+    preset: str,
+    overrides: Sequence[str],
+    seed: int,
+    env_kwargs: dict[str, Any] | None = None,
 ) -> tuple[Learner, Preset]:
     """The learner a new run of ``apprentice expert train`` trains, and the preset it starts from.
 
     ``overrides`` (``--set`` items) apply over the preset's settings.
     """
-    chosen = choose_preset(env_id, algo, preset)
+    chosen = choose_preset(env_id, algo, preset, env_kwargs)
     cls = registry.learner(chosen.algo)
     config = build_config(cls.config_class, (*chosen.overrides(), *overrides))
     return cls(config, seed=seed), chosen
@@ -161,7 +170,12 @@ def train_expert(
     else:
         folder.check_new(overwrite=overwrite)
         learner, chosen = new_learner(
-            args.env, args.algo, args.preset, args.overrides, 0 if args.seed is None else args.seed
+            args.env,
+            args.algo,
+            args.preset,
+            args.overrides,
+            0 if args.seed is None else args.seed,
+            args.env_kwargs,
         )
         total = chosen.steps if args.steps is None else args.steps
         chosen = dataclasses.replace(chosen, steps=total)
@@ -187,11 +201,13 @@ def train_expert(
     )
     n_envs = int(getattr(learner.config, "n_envs", 1))
     vector = fastest_vectorization(args.env, n_envs, "sync" if wrappers else args.vectorize)
+    kwargs = dict(args.env_kwargs or (folder.saved_args() or {}).get("env_kwargs") or {})
+    run_args = dataclasses.replace(run_args, env_kwargs=kwargs)
     if wrappers:
-        env = make_vec(args.env, n_envs, **wrappers)
+        env = make_vec(args.env, n_envs, **wrappers, **kwargs)
     else:
-        env = make_vector(args.env, n_envs, vector.mode)
-    eval_env = make_vec(args.env, min(n_envs, args.eval_episodes))
+        env = make_vector(args.env, n_envs, vector.mode, **kwargs)
+    eval_env = make_vec(args.env, min(n_envs, args.eval_episodes), **kwargs)
     next_save = [learner.env_steps + args.checkpoint_every]
 
     def save_periodically(lrn: Learner, metrics: dict[str, float]) -> None:

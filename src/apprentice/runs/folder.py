@@ -38,6 +38,9 @@ ENTRIES = frozenset(
         "runs",
         "reward.png",
         "curve.png",
+        "teams.json",
+        "matrix.png",
+        "matrix.md",
     }
 )
 """What a run writes into its folder."""

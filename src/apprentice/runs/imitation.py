@@ -63,6 +63,8 @@ class ImitationArgs:
     """Episodes of the final evaluation (default :data:`EVAL_EPISODES`)."""
     steps: int | None = None
     """Env steps of the RL learner in the loop (default: the algorithm's)."""
+    env_kwargs: dict[str, Any] = dataclasses.field(default_factory=dict)
+    """Keyword arguments of the environment (``--env-set``), e.g. the pursuit game's opponent."""
 
 
 def _listed(names: Sequence[str]) -> str:
@@ -184,6 +186,7 @@ def train_imitation(
         meta.observation_space,
         meta.action_space,
         f"{env_id} does not match the demonstrations",
+        **args.env_kwargs,
     )
     if algorithm.check is not None:
         algorithm.check(config, env_id, dataset)
@@ -209,10 +212,11 @@ def train_imitation(
         action_space=meta.action_space,
         preset=args.preset,
     )
-    eval_env = make_vec(env_id, min(8, eval_episodes))
+    eval_env = make_vec(env_id, min(8, eval_episodes), **args.env_kwargs)
     log_dir = folder.log_dir(algorithm.name)
     task = Task(
         env_id=env_id,
+        env_kwargs=dict(args.env_kwargs),
         demos=dataset,
         seed=seed,
         expert=labeler,
@@ -227,7 +231,7 @@ def train_imitation(
         folder.start(dataclasses.asdict(saved), resume=resume)
         with RunLog(log_dir) as log:
             trained, train_s = fit(algorithm, config, dataclasses.replace(task, log=log))
-        _save(folder, trained, algorithm.name, env_id)
+        _save(folder, trained, algorithm.name, env_id, args.env_kwargs)
         evaluation = final_evaluation(
             trained.policy, eval_env, eval_episodes, seed=seed + 1, expert=scorer, progress=progress
         )
@@ -281,7 +285,7 @@ def _resumed(algorithm: Algorithm, folder: RunFolder, given: ImitationArgs) -> I
         value, was = getattr(given, name), getattr(kept, name)
         if name == "demos" and value is not None and Path(value).exists():
             value = str(Path(value).resolve())
-        if value not in (None, ()) and value != was:
+        if value not in (None, (), {}) and value != was:
             raise UserError(
                 f"--resume: the run in {folder.path} was started with {name} {was!r}, not "
                 f"{value!r}; drop the option or start a new run"
@@ -325,7 +329,9 @@ def _experts(
         return None, None, None
 
 
-def _save(folder: RunFolder, trained: Trained, algo: str, env_id: str) -> None:
+def _save(
+    folder: RunFolder, trained: Trained, algo: str, env_id: str, env_kwargs: dict[str, Any]
+) -> None:
     """The policy, the learned reward and the plots of a finished training, into ``folder``."""
     trained.policy.save(folder.path / "policy", overwrite=(folder.path / "policy").exists())
     if trained.reward is not None:
@@ -342,7 +348,7 @@ def _save(folder: RunFolder, trained: Trained, algo: str, env_id: str) -> None:
             title=title,
         )
     if trained.reward_map is not None:
-        with make(env_id) as env:
+        with make(env_id, **env_kwargs) as env:
             mdp = getattr(env.unwrapped, "mdp", None)
         if isinstance(mdp, TabularMDP) and mdp.grid_shape is not None:
             grid_maps(mdp, trained.reward_map, folder.path / "reward.png", title=title)

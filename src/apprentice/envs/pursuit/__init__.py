@@ -46,11 +46,11 @@ def parallel_env(config: PursuitConfig | None = None, **kwargs: Any) -> Any:
 
 __all__ = [
     "ACTIONS",
-    "BestResponse",
-    "Player",
     "COMPUTER_STRATEGIES",
     "HUMAN_STRATEGIES",
     "ORIENTATIONS",
+    "BestResponse",
+    "Player",
     "PursuitConfig",
     "PursuitEvasionEnv",
     "PursuitGame",

@@ -5,8 +5,9 @@ scripted strategy or saved policy the config names (:mod:`apprentice.envs.pursui
 any ``opponent`` given in Python, so either team can be the learner. The team's reward is the
 sum of its players' rewards. ``info`` always holds ``winner`` (0 game on, 1 Team Human won, 2
 Team Computer won), ``won`` (the agent's team won), so successful games can be picked out of a
-dataset, and after a step ``actions``: every player's action in it (humans first), so a recorded
-game holds both teams' demonstrations.
+dataset, and after a step ``actions`` and ``rewards``: every player's action and reward in it
+(humans first), so a recorded game holds both teams' demonstrations
+(:func:`~apprentice.envs.pursuit.players.team_demos`).
 """
 
 from __future__ import annotations
@@ -179,6 +180,7 @@ class PursuitEvasionEnv(gym.Env[np.ndarray, np.ndarray]):
             "winner": winner,
             "won": bool(self.team.won(self.game.winner)[0]),
             "actions": played[0],
+            "rewards": np.concatenate([result.human_rewards[0], result.computer_rewards[0]]),
         }
         return (
             self.team.observe(self.game)[0],
@@ -262,6 +264,7 @@ class PursuitVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
         self._ended = np.zeros(self.n_games, dtype=bool)
         self._all = np.arange(self.n_games)
         self._played = np.zeros((self.n_games, self.config.n_players), dtype=np.int64)
+        self._paid = np.zeros((self.n_games, self.config.n_players))
 
     def reset(
         self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None
@@ -284,6 +287,7 @@ class PursuitVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
         self.scores[:] = 0.0
         self._ended[:] = False
         self._played[:] = 0
+        self._paid[:] = 0.0
         return self.team.observe(self.game), self._info()
 
     def _per_env(self, x: np.ndarray) -> np.ndarray:
@@ -298,6 +302,8 @@ class PursuitVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
             "_won": everyone,
             "actions": self._per_env(self._played.copy()),
             "_actions": everyone,
+            "rewards": self._per_env(self._paid.copy()),
+            "_rewards": everyone,
         }
 
     def step(
@@ -308,7 +314,8 @@ class PursuitVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
         result, self._played = self.team.play(self.game, actions, self._rngs)
         rewards = self.team.reward(result)
         terminated, truncated = result.terminated.copy(), result.truncated.copy()
-        self.scores += np.concatenate([result.human_rewards, result.computer_rewards], axis=1)
+        self._paid = np.concatenate([result.human_rewards, result.computer_rewards], axis=1)
+        self.scores += self._paid
         if len(restart):
             rngs = [self._rngs[i] for i in restart]
             self.game.reset(restart, rngs)
@@ -318,6 +325,7 @@ class PursuitVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
             truncated[restart] = False
             self.scores[restart] = 0.0
             self._played[restart] = 0
+            self._paid[restart] = 0.0
         self._ended = terminated | truncated
         return (
             self.team.observe(self.game),
