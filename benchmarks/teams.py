@@ -8,8 +8,9 @@ likely actions of every policy). Rows:
 - scripted: the evader against ``chase`` and ``collaborative``;
 - single-team RL: PPO (the game's preset settings) for Team Human against ``chase`` (the learned
   human team of Table 4.1) and for Team Computer against the evader;
-- the iterative framework (``apprentice train teams``): ``--rounds`` rounds, Team Human first,
-  each round PPO against the other team's latest policy, its win-rate matrix;
+- the iterative framework (``apprentice train teams``): ``--rounds`` rounds, Team Human first
+  and last, each round PPO against the other team's latest policy (each team's learner carrying
+  on from its previous round), its win-rate matrix;
 - team imitation: Team Computer from recorded games of ``collaborative`` against the evader, by
   BC and by GAIL (one discriminator over the team's joint transitions, BC warm start);
 - on the 2-against-3 game, Team Human by PPO as one joint policy and as a decentralised
@@ -19,7 +20,7 @@ Exploitability (the exact best response's win rate, :func:`apprentice.envs.pursu
 is solved on the default game for every computer team (about 2 minutes each); the learned human
 teams are reported as a fraction of it. Runs are kept under ``--out`` and reused by a rerun.
 
-    python benchmarks/teams.py [--steps 4000000] [--rounds 4] [--games 1000]
+    python benchmarks/teams.py [--steps 2000000] [--rounds 5] [--games 1000]
 
 Prints the tables and writes ``--out``/teams.json (default benchmarks/results/teams).
 """
@@ -85,8 +86,8 @@ def recorded_games(config: PursuitConfig, games: int, path: Path) -> Path:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("--steps", type=int, default=4_000_000, help="game steps per training")
-    parser.add_argument("--rounds", type=int, default=4)
+    parser.add_argument("--steps", type=int, default=2_000_000, help="game steps per training")
+    parser.add_argument("--rounds", type=int, default=5, help="odd: Team Human plays last")
     parser.add_argument("--games", type=int, default=1000)
     parser.add_argument("--recorded", type=int, default=4000, help="recorded collaborative games")
     parser.add_argument("--no-exact", action="store_true")

@@ -94,6 +94,13 @@ def teams(
             "one human, up to the default game's size; about 2 minutes each there)."
         ),
     ] = False,
+    warm_start: Annotated[
+        bool,
+        typer.Option(
+            help="A team's RL learner carries on from its previous round; --no-warm-start "
+            "trains every round from scratch."
+        ),
+    ] = True,
     resume: Annotated[
         bool,
         typer.Option(
@@ -131,6 +138,7 @@ def teams(
         seed=seed,
         eval_games=eval_games,
         exact=exact,
+        warm_start=warm_start,
     )
     data = train_teams(args, out, resume=resume, overwrite=overwrite, progress=not quiet)
     console.print(summary(data))

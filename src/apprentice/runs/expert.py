@@ -60,6 +60,9 @@ class ExpertArgs:
     """Episodes of the final evaluation."""
     env_kwargs: dict[str, Any] = dataclasses.field(default_factory=dict)
     """Keyword arguments of the environment (``--env-set``), e.g. the pursuit game's opponent."""
+    init: str | None = None
+    """A checkpoint folder of an earlier run whose learner (weights, optimizer, observation
+    statistics) trains on for ``steps`` more env steps here, on this env: a warm start."""
 
 
 def choose_preset(
@@ -167,6 +170,17 @@ def train_expert(
                 "to resume; pass --overwrite to train it again"
             )
         reward, total = saved, learner.span[1]
+    elif args.init is not None:
+        folder.check_new(overwrite=overwrite)
+        if args.overrides or args.preset != "auto" or args.steps is None:
+            raise UserError(
+                "a warm start (init) continues a learner with its own settings: give its "
+                "--steps, no --set or --preset"
+            )
+        learner = load_learner(Path(args.init))
+        if args.algo is not None and args.algo != learner.algo:
+            raise UserError(f"init {args.init}: a {learner.algo} learner, not {args.algo}")
+        total = args.steps
     else:
         folder.check_new(overwrite=overwrite)
         learner, chosen = new_learner(

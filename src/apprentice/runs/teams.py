@@ -95,6 +95,9 @@ class TeamsArgs:
     """New games per pair of policies in the win-rate matrix."""
     exact: bool = False
     """Solve each computer policy's exact best response (exploitability), where the game allows."""
+    warm_start: bool = True
+    """A team's RL learner carries on from its previous round (weights, optimizer, observation
+    statistics) against the new opponent; False: every round trains from scratch."""
 
     def of(self, team: str, name: str) -> Any:
         """The ``human_*`` or ``computer_*`` field ``name``."""
@@ -352,8 +355,9 @@ def _train_round(
     opponent: Any,
     out: Path,
     progress: bool,
+    previous: Path | None,
 ) -> tuple[str, dict[str, Any]]:
-    """Train round ``r``'s team into ``out``; its policy folder and figures."""
+    """Train round ``r``'s team into ``out`` (from ``previous``'s learner, if given)."""
     learner = args.of(team, "learner")
     env_kwargs = _round_env(args, team, opponent)
     seed = args.seed + r
@@ -363,14 +367,18 @@ def _train_round(
         resume = (out / "checkpoint" / "learner.json").is_file() and not (
             out / "train.json"
         ).is_file()
+        init = None
+        if previous is not None and (previous / "checkpoint" / "learner.json").is_file():
+            init = str(previous / "checkpoint")
         expert_args = ExpertArgs(
             env=ENV_ID,
             algo=learner,
             steps=None if resume else steps,
-            seed=seed,
-            overrides=() if resume else tuple(args.of(team, "set")),
+            seed=None if resume or init else seed,
+            overrides=() if resume or init else tuple(args.of(team, "set")),
             env_kwargs=env_kwargs,
             checkpoint_every=max(50_000, steps // 10),
+            init=None if resume else init,
         )
         result = train_expert(
             expert_args, out, resume=resume, overwrite=not resume, progress=progress
@@ -445,7 +453,11 @@ def train_teams(
         names = [p["path"] for p in theirs]
         opponent = _spec(names if args.opponent == "mixture" else names[-1:])
         out_r = rounds_dir / f"{r:02d}-{team}"
-        policy, figures = _train_round(args, config, r, team, opponent, out_r, progress)
+        mine = [x for x in state.rounds if x["team"] == team]
+        previous = (
+            rounds_dir / f"{mine[-1]['round']:02d}-{team}" if mine and args.warm_start else None
+        )
+        policy, figures = _train_round(args, config, r, team, opponent, out_r, progress, previous)
         state.players[team].append({"name": f"{team}-round-{r}", "path": policy, "round": r})
         state.rounds.append(
             {"round": r, "team": team, "opponent": opponent, "policy": policy, **figures}
