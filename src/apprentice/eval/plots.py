@@ -126,7 +126,7 @@ def win_matrix(
     if won.shape != (len(rows), len(cols)) or not won.size:
         raise UserError(f"win_matrix: {won.shape} win rates for {len(rows)} x {len(cols)} players")
     plt = _pyplot()
-    fig, ax = plt.subplots(figsize=(1.6 + 1.0 * len(cols), 1.2 + 0.6 * len(rows)))
+    fig, ax = plt.subplots(figsize=(max(4.8, 2.2 + 0.9 * len(cols)), 1.6 + 0.55 * len(rows)))
     image = ax.imshow(won, cmap="RdYlGn", vmin=0.0, vmax=1.0, aspect="auto")
     for i in range(len(rows)):
         for j in range(len(cols)):
@@ -138,7 +138,7 @@ def win_matrix(
     ax.set_ylabel(row_label)
     fig.colorbar(image, ax=ax, label=f"{row_label} win rate")
     if title:
-        ax.set_title(title)
+        ax.set_title(title, fontsize=10, wrap=True)
     fig.tight_layout()
     return _save(fig, plt, path)
 

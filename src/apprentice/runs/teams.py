@@ -307,7 +307,7 @@ def _write_matrix(state: _State, folder: Path) -> None:
         rows,
         cols,
         folder / "matrix.png",
-        title="Team Human's win rate over new games (pursuit game, iterative rounds)",
+        title="pursuit game, iterative rounds:\nTeam Human's share of new games won",
     )
     lines = [
         "# Win-rate matrix: Team Human's share of new games won",
@@ -465,12 +465,9 @@ def train_teams(
         _evaluate(state, config, args, progress)
         state.save()
         _write_matrix(state, folder.path)
-    if not state.rounds or len(state.won) < len(state.players["human"]) * len(
-        state.players["computer"]
-    ):
-        _evaluate(state, config, args, progress)
-        state.save()
-        _write_matrix(state, folder.path)
+    _evaluate(state, config, args, progress)  # fills in only what is missing
+    state.save()
+    _write_matrix(state, folder.path)
     elapsed = time.perf_counter() - start
     data: dict[str, Any] = json.loads((folder.path / STATE).read_text())
     data["wall_s"] = elapsed

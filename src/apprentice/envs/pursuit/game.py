@@ -173,6 +173,18 @@ class PursuitConfig:
                 raise UserError("PursuitConfig.starts: a player starts on a goal")
         if nh + nc + (0 if self.random_goals else len(set(goals))) > self.width * self.height:
             raise UserError("PursuitConfig: more players and goals than cells")
+        for name in ("human_speeds", "computer_speeds", "human_windows", "computer_windows"):
+            value = getattr(self, name)  # tuples, so that a config is hashable (JSON gives lists)
+            if isinstance(value, list):
+                object.__setattr__(
+                    self, name, tuple(tuple(v) if isinstance(v, list) else v for v in value)
+                )
+        for name in ("goals", "starts"):
+            value = getattr(self, name)
+            if isinstance(value, list | tuple):
+                object.__setattr__(
+                    self, name, tuple(tuple(v) if isinstance(v, list | tuple) else v for v in value)
+                )
         for name in ("computer", "human"):
             value = getattr(self, name)
             if isinstance(value, list | tuple):
