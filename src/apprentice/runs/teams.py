@@ -56,8 +56,8 @@ STATE = "teams.json"
 class TeamsArgs:
     """The arguments of an iterative two-team run, as its ``args.json`` holds them."""
 
-    rounds: int = 4
-    """Rounds of training, alternating between the teams."""
+    rounds: int = 5
+    """Rounds of training, alternating between the teams (odd: the first team also trains last)."""
     first: str = "human"
     """The team trained in round 1."""
     steps: int = 2_000_000
