@@ -10,7 +10,8 @@ likely actions of every policy). Rows:
   human team of Table 4.1) and for Team Computer against the evader;
 - the iterative framework (``apprentice train teams``): ``--rounds`` rounds, Team Human first
   and last, each round PPO against the other team's latest policy (each team's learner carrying
-  on from its previous round), its win-rate matrix;
+  on from its previous round), its win-rate matrix; and 3 rounds of fictitious play (each round
+  against all of the other team's policies so far, one drawn per game);
 - team imitation: Team Computer from recorded games of ``collaborative`` against the evader, by
   BC and by GAIL (one discriminator over the team's joint transitions, BC warm start);
 - on the 2-against-3 game, Team Human by PPO as one joint policy and as a decentralised
@@ -20,7 +21,7 @@ Exploitability (the exact best response's win rate, :func:`apprentice.envs.pursu
 is solved on the default game for every computer team (about 2 minutes each); the learned human
 teams are reported as a fraction of it. Runs are kept under ``--out`` and reused by a rerun.
 
-    python benchmarks/teams.py [--steps 2000000] [--rounds 5] [--games 1000]
+    python benchmarks/teams.py [--steps 2000000] [--rounds 7] [--games 1000]
 
 Prints the tables and writes ``--out``/teams.json (default benchmarks/results/teams).
 """
@@ -87,7 +88,7 @@ def recorded_games(config: PursuitConfig, games: int, path: Path) -> Path:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--steps", type=int, default=2_000_000, help="game steps per training")
-    parser.add_argument("--rounds", type=int, default=5, help="odd: Team Human plays last")
+    parser.add_argument("--rounds", type=int, default=7, help="odd: Team Human plays last")
     parser.add_argument("--games", type=int, default=1000)
     parser.add_argument("--recorded", type=int, default=4000, help="recorded collaborative games")
     parser.add_argument("--no-exact", action="store_true")
@@ -106,8 +107,12 @@ def main() -> None:
 
     # ------------------------------------------------------------ the default game
     iterative = run(
-        "iterative", TeamsArgs(rounds=args.rounds, exact=not args.no_exact, **common), out, console
+        f"iterative{args.rounds}",
+        TeamsArgs(rounds=args.rounds, exact=not args.no_exact, **common),
+        out,
+        console,
     )
+    fictitious = run("fictitious", TeamsArgs(rounds=3, opponent="mixture", **common), out, console)
     humans = {p["name"]: p["path"] for p in iterative["players"]["human"]}
     computers = {p["name"]: p["path"] for p in iterative["players"]["computer"]}
     learned_human = iterative["players"]["human"][1]["path"]  # round 1: PPO against chase
@@ -115,6 +120,9 @@ def main() -> None:
         "computer-vs-evader", TeamsArgs(rounds=1, first="computer", **common), out, console
     )
     computers["PPO vs evader"] = vs_evader["players"]["computer"][1]["path"]
+    computers["PPO vs evader + H1 (fictitious play, round 2)"] = fictitious["players"]["computer"][
+        1
+    ]["path"]
     demos = recorded_games(config, args.recorded, out / "collaborative-games")
     for learner, extra in (("bc", ()), ("gail", GAIL_SET)):
         imitated = run(

@@ -92,6 +92,14 @@ def build() -> typer.Typer:
             ),
         ] = None,
         env_set: EnvOptions = None,
+        init: Annotated[
+            Path | None,
+            typer.Option(
+                help="The checkpoint/ of an earlier run whose learner (weights, optimizer, "
+                "observation statistics) trains --steps more here: a warm start, e.g. against a "
+                "new opponent (--env-set computer=POLICY)."
+            ),
+        ] = None,
         json_out: JsonOut = None,
         quiet: Quiet = False,
     ) -> None:
@@ -109,6 +117,7 @@ def build() -> typer.Typer:
             checkpoint_every=checkpoint_every,
             eval_episodes=eval_episodes,
             env_kwargs=env_kwargs(env_set),
+            init=None if init is None else str(init),
         )
         try:
             result = train_expert(args, out, resume=resume, overwrite=overwrite, progress=not quiet)
