@@ -152,8 +152,9 @@ def test_decentralised_vector_env_one_sub_env_per_player(tmp_path):
     assert np.array_equal(reward, np.repeat(jreward, 2)) and np.array_equal(
         term, np.repeat(jterm, 2)
     )
-    with pytest.raises(UserError, match="multiple"):
-        PursuitVectorEnv(5, config, decentralised=True)
+    odd = PursuitVectorEnv(5, config, decentralised=True)  # the third game's second human stays
+    assert odd.n_games == 3 and odd.reset(seed=0)[0].shape[0] == 5
+    assert odd.step(np.zeros(5, dtype=np.int64))[1].shape == (5,)
     with pytest.raises(UserError, match="make_vec"):
         PursuitEvasionEnv(config, decentralised=True)
     # a saved shared policy plays a whole team as an opponent

@@ -98,7 +98,9 @@ def test_imitation_round_learns_a_team_from_recorded_games(tmp_path):
     # Team Computer learns by BC from recorded games of the collaborative strategy
     config = PursuitConfig(width=6, height=6, team="computer")
     env = PursuitVectorEnv(8, config)
-    scripted = FunctionPolicy(collaborative(config), env.single_observation_space, env.single_action_space)
+    scripted = FunctionPolicy(
+        collaborative(config), env.single_observation_space, env.single_action_space
+    )
     games = collect(scripted, env, n_episodes=120, seed=0, record_infos=True)
     recorded = tmp_path / "collaborative-games"
     from apprentice.data import save_dataset

@@ -50,6 +50,8 @@ class _Team:
         self.size = config.n_humans if self.human else config.n_computers
         self.name = config.team
         self.shared = config.decentralised
+        self.n_sub: int | None = None
+        """Sub-envs shown when decentralised (None: every player of every game)."""
         self.opponent = team_player(config, "computer" if self.human else "human", opponent)
         low, high = observation_bounds(config)
         self.observation_space: spaces.Box = (
@@ -70,6 +72,8 @@ class _Team:
     def actions(self, action: np.ndarray, n: int) -> np.ndarray:
         """A batch of the agent's actions as ``(n, team_size)`` per-player actions."""
         a = np.asarray(action, dtype=np.int64)
+        if self.shared and a.size < n * self.size:  # the last game's unseen players stay
+            a = np.concatenate([a.reshape(-1), np.zeros(n * self.size - a.size, dtype=np.int64)])
         if self.config.joint_action:
             a = a.reshape(n)
             if a.min() < 0 or a.max() >= 4**self.size:
@@ -85,7 +89,8 @@ class _Team:
         obs = game.observe()
         if not self.shared:
             return obs
-        return ego_observations(obs, self.config, self.name).reshape(game.n * self.size, -1)
+        views = ego_observations(obs, self.config, self.name).reshape(game.n * self.size, -1)
+        return views[: self.n_sub] if self.n_sub is not None else views
 
     def start(self, games: np.ndarray, rngs: list[np.random.Generator]) -> None:
         """Games ``games`` were just reset: the opponent may draw what it plays in them."""
@@ -223,8 +228,9 @@ class PursuitVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
     ``seed[i]``), the opponent included (a sampling opponent draws from each game's own
     generator). Autoreset mode ``NEXT_STEP``, Gymnasium's default: the step after a game ends
     resets it and returns its first observation, reward 0. With ``decentralised=True`` each
-    game is ``k`` consecutive sub-envs, one per player of the team (``num_envs`` must be a
-    multiple of ``k``); seeds then go per game (``seed + i`` for game ``i``).
+    game is ``k`` consecutive sub-envs, one per player of the team (when ``num_envs`` is not a
+    multiple of ``k``, the last game's remaining players stay put); seeds then go per game
+    (``seed + i`` for game ``i``).
     """
 
     metadata = {  # noqa: RUF012
@@ -248,12 +254,14 @@ class PursuitVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
         self.team = _Team(self.config, opponent)
         self.per_game = self.team.size if self.team.shared else 1
         """Sub-envs per game: the team's players when decentralised, else 1."""
+        self.n_games = -(-num_envs // self.per_game)
+        self.team.n_sub = num_envs if self.team.shared else None
         if num_envs % self.per_game:
-            raise UserError(
+            gym.logger.warn(
                 f"decentralised: num_envs {num_envs} is not a multiple of the team's "
-                f"{self.per_game} players (each player of a game is one sub-env)"
+                f"{self.per_game} players, so the last game's other players stay put; give a "
+                "multiple to train"
             )
-        self.n_games = num_envs // self.per_game
         self.single_observation_space = self.team.observation_space
         self.single_action_space = self.team.action_space
         self.observation_space = batch_space(self.single_observation_space, num_envs)
@@ -291,7 +299,9 @@ class PursuitVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
         return self.team.observe(self.game), self._info()
 
     def _per_env(self, x: np.ndarray) -> np.ndarray:
-        return np.repeat(x, self.per_game, axis=0) if self.per_game > 1 else x
+        if self.per_game == 1:
+            return x
+        return np.repeat(x, self.per_game, axis=0)[: self.num_envs]
 
     def _info(self) -> dict[str, Any]:
         everyone = np.ones(self.num_envs, dtype=bool)
