@@ -256,7 +256,7 @@ class PursuitVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
         """Sub-envs per game: the team's players when decentralised, else 1."""
         self.n_games = -(-num_envs // self.per_game)
         self.team.n_sub = num_envs if self.team.shared else None
-        if num_envs % self.per_game:
+        if num_envs % self.per_game and num_envs > self.per_game:  # not a one-env probe
             gym.logger.warn(
                 f"decentralised: num_envs {num_envs} is not a multiple of the team's "
                 f"{self.per_game} players, so the last game's other players stay put; give a "
