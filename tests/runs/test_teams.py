@@ -134,6 +134,7 @@ def test_bad_arguments_are_refused_before_anything_is_written(tmp_path):
         (tiny(human_learner="gail"), "needs --human-demos"),
         (tiny(human_learner="no-such"), "unknown"),
         (tiny(env_kwargs={"widht": 6}), "no field widht"),
+        (tiny(computer_start="no-such-team"), "neither a Team Computer strategy"),
     ):
         with pytest.raises(UserError, match=words):
             train_teams(args, tmp_path / "bad", progress=False)

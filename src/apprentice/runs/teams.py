@@ -29,6 +29,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from gymnasium import spaces
 
 from apprentice import registry
 from apprentice.data import Dataset, Trajectory, load_dataset
@@ -40,6 +41,7 @@ from apprentice.envs.pursuit.players import (
     ego_observations,
     ego_space,
     play_games,
+    team_player,
     team_size,
 )
 from apprentice.errors import DataError, UserError
@@ -140,6 +142,7 @@ def _check(args: TeamsArgs) -> PursuitConfig:
                 )
             if not Path(demos).exists():
                 raise UserError(f"--{team}-demos {demos}: no such dataset")
+        team_player(config, team, args.of(team, "start"))  # a bad name fails before training
         if args.of(team, "players") == "shared" and not rl:
             raise UserError(
                 f"--{team}-players shared trains with an RL learner; imitation rounds learn the "
@@ -192,19 +195,11 @@ def team_demos(
                     infos=kept,
                 )
             )
-    if decentralised:
-        obs_space: Any = ego_space(config, team)
-        from gymnasium import spaces
-
-        act_space: Any = spaces.Discrete(4)
-    else:
-        from gymnasium import spaces
-
-        low, high = observation_bounds(config)
-        obs_space, act_space = (
-            spaces.Box(low, high, dtype=np.float32),
-            spaces.MultiDiscrete([4] * k),
-        )
+    low, high = observation_bounds(config)
+    obs_space: Any = (
+        ego_space(config, team) if decentralised else spaces.Box(low, high, dtype=np.float32)
+    )
+    act_space: Any = spaces.Discrete(4) if decentralised else spaces.MultiDiscrete([4] * k)
     meta = dataset.metadata
     return Dataset.from_trajectories(
         out,
@@ -441,7 +436,7 @@ def train_teams(
     config = _check(args)
     if not resume:
         folder.check_new(overwrite=overwrite)
-    folder.start(_json_args(args), resume=resume)
+    folder.start(dataclasses.asdict(args), resume=resume)
     state = _State(folder, args)
     if not resume:
         state.save()
@@ -472,10 +467,6 @@ def train_teams(
     data: dict[str, Any] = json.loads((folder.path / STATE).read_text())
     data["wall_s"] = elapsed
     return data
-
-
-def _json_args(args: TeamsArgs) -> dict[str, Any]:
-    return dataclasses.asdict(args)
 
 
 def summary(data: dict[str, Any]) -> str:

@@ -23,6 +23,7 @@ vector env plays exactly as a lone env with the same seed.
 
 from __future__ import annotations
 
+from abc import ABC, abstractmethod
 from collections.abc import Sequence
 from functools import lru_cache
 from pathlib import Path
@@ -105,7 +106,7 @@ def split_joint(index: np.ndarray, k: int) -> np.ndarray:
     return np.asarray((np.asarray(index, dtype=np.int64)[:, None] // 4 ** np.arange(k)) % 4)
 
 
-class Player:
+class Player(ABC):
     """One team's play, batched over games.
 
     ``act(obs, u)`` gives the team's actions ``(n, k)``; ``u`` holds one uniform draw per game
@@ -125,9 +126,9 @@ class Player:
         self.size = team_size(config, team)
         self.name = name
 
+    @abstractmethod
     def act(self, obs: np.ndarray, u: np.ndarray | None = None) -> np.ndarray:
         """The team's actions in each game."""
-        raise NotImplementedError  # pragma: no cover - every player below implements it
 
     def probs(self, obs: np.ndarray) -> np.ndarray:
         """Joint action probabilities per game (one-hot for a deterministic player)."""
@@ -136,7 +137,7 @@ class Player:
         out[np.arange(n), joint_index(self.act(obs, np.full(n, 0.5)))] = 1.0
         return out
 
-    def start(self, games: np.ndarray, u: np.ndarray | None) -> None:
+    def start(self, games: np.ndarray, u: np.ndarray | None) -> None:  # noqa: B027 - most players keep nothing per game
         """Games ``games`` (indices into the batch) start afresh."""
 
     def __call__(self, obs: np.ndarray) -> np.ndarray:
