@@ -10,9 +10,9 @@ chase): PPO, TRPO, A2C and ACKTR trained on the game's reward for ``--rl-steps``
 PPO row's settings, BC warm start, ``GAIL_CONFIG``) trained on the successful games among
 ``--expert-games`` games of the PPO row's policy (``--gail-steps`` env steps). Every row is scored by its win rate over 1,000 new games (game ``i``
 reset with seed 1,000,000 + i, most likely actions), with its training time. Reference rows:
-random play, the scripted evader, and the exact optimum: the best any policy can do, found by
-dynamic programming over all 16.9M states of the default game (``optimum``; about 3 GB of
-memory and a minute; ``--no-optimum`` skips it). The pursuit-game thesis's own rows are printed beside.
+random play, the scripted evader, and the exact optimum: the best any policy can do, Team
+Human's exact best response to ``chase`` over the default game's 50.3M states (``optimum``;
+about 3 GB of memory and 2 minutes; ``--no-optimum`` skips it). The pursuit-game thesis's own rows are printed beside.
 
     python benchmarks/pursuit.py [--speed-only] [--rl-steps 4000000] [--seed 0]
 
@@ -36,9 +36,14 @@ from rich.table import Table
 
 import apprentice  # noqa: F401  (registers the envs)
 from apprentice.data import Dataset, collect
-from apprentice.envs.pursuit import PursuitConfig, PursuitEvasionEnv, PursuitVectorEnv, evader
-from apprentice.envs.pursuit.game import CAPTURED, PursuitGame, in_window
-from apprentice.envs.pursuit.strategies import _tables
+from apprentice.envs.pursuit import (
+    PursuitConfig,
+    PursuitEvasionEnv,
+    PursuitVectorEnv,
+    best_response,
+    evader,
+)
+from apprentice.envs.pursuit.game import PursuitGame
 from apprentice.il.bc import BC, BCConfig
 from apprentice.il.gail import GAIL, GAILConfig
 from apprentice.rl.a2c import A2C, A2CConfig
@@ -115,80 +120,12 @@ def speed(steps: int, peer_steps: int) -> dict[str, float]:
 
 
 def optimum(config: PursuitConfig) -> float:
-    """The best win rate any policy reaches on 100,000 random starts, by exact dynamic programming.
-
-    States ``(human pose, computer 1 pose, computer 2 pose)`` while both computers play, plus the
-    smaller spaces once one or both are captured; ``V_t(s)`` = 1 if a win is possible within
-    ``t`` steps. Team Computer's chase is a deterministic function of the state, so the human's
-    problem is a deterministic MDP. Only for one human against two computers.
-    """
-    assert config.n_humans == 1 and config.n_computers == 2 and config.computer == "chase"
-    w, h = config.width, config.height
-    cells, poses = w * h, w * h * 4
-    speeds, windows = config.speeds, config.windows
-    goal = config.goal_cells[0]
-    goal_cell = goal[1] * w + goal[0]
-    tables = [_tables(w, h, int(speeds[i]), *map(int, windows[i])) for i in range(3)]
-    chase = [tables[j][1][:, tables[j][0]].argmin(-1) for j in (1, 2)]  # (human cell, pose)
-    p = np.arange(poses)
-    pos = np.stack([(p // 4) % w, (p // 4) // w], -1)
-    grid = np.stack([np.arange(cells) % w, np.arange(cells) // w], -1)
-    sees = [in_window(pos[:, None], p[:, None] % 4, windows[i], grid[None]) for i in range(3)]
-    both, one_gone, other_gone, none = 0, poses**3, poses**3 + poses**2, poses**3 + 2 * poses**2
-    win, lose = none + poses, none + poses + 1
-
-    def successors(hp: np.ndarray, c1: np.ndarray | None, c2: np.ndarray | None) -> np.ndarray:
-        hc = hp // 4
-        n1 = None if c1 is None else tables[1][0][c1, chase[0][hc, c1]]
-        n2 = None if c2 is None else tables[2][0][c2, chase[1][hc, c2]]
-        out = []
-        for a in range(4):
-            nh = tables[0][0][hp, a].astype(np.int64)
-            caught = np.zeros(len(hp), dtype=bool)
-            alive1 = alive2 = np.zeros(len(hp), dtype=bool)
-            if n1 is not None:
-                caught |= sees[1][n1, nh // 4]
-                alive1 = ~sees[0][nh, n1 // 4]
-            if n2 is not None:
-                caught |= sees[2][n2, nh // 4]
-                alive2 = ~sees[0][nh, n2 // 4]
-            idx = np.where(
-                alive1 & alive2,
-                (nh * poses + (n1 if n1 is not None else 0)) * poses
-                + (n2 if n2 is not None else 0),
-                np.where(
-                    alive2,
-                    one_gone + nh * poses + (n2 if n2 is not None else 0),
-                    np.where(
-                        alive1, other_gone + nh * poses + (n1 if n1 is not None else 0), none + nh
-                    ),
-                ),
-            )
-            idx = np.where(nh // 4 == goal_cell, win, idx)
-            out.append(np.where(caught, lose, idx))
-        return np.stack(out)
-
-    nxt = np.empty((4, lose + 1), dtype=np.int64)
-    hp, c1, c2 = (a.ravel() for a in np.meshgrid(p, p, p, indexing="ij"))
-    nxt[:, both:one_gone] = successors(hp, c1, c2)
-    del hp, c1, c2
-    hp, c = (a.ravel() for a in np.meshgrid(p, p, indexing="ij"))
-    nxt[:, one_gone:other_gone] = successors(hp, None, c)
-    nxt[:, other_gone:none] = successors(hp, c, None)
-    nxt[:, none:win] = successors(p, None, None)
-    nxt[:, win], nxt[:, lose] = win, lose
-    value = np.zeros(lose + 1, dtype=np.float32)
-    value[win] = 1.0
-    for _ in range(config.max_steps):
-        value = value[nxt].max(0)
-        value[win], value[lose] = 1.0, 0.0
+    """The best win rate any policy reaches on 100,000 random starts: Team Human's exact best
+    response to ``chase`` (:func:`apprentice.envs.pursuit.best_response`)."""
     n = 100_000
     game = PursuitGame(config, n)
     game.reset(np.arange(n), [np.random.default_rng(EVAL_SEED + i) for i in range(n)])
-    pose = ((game.pos[..., 1] * w + game.pos[..., 0]) * 4 + game.theta).astype(np.int64)
-    assert not (game.status == CAPTURED).any()
-    start = (pose[:, 0] * poses + pose[:, 1]) * poses + pose[:, 2]
-    return float(value[start].mean())
+    return best_response(config, "chase").win_rate(game.observe())
 
 
 def successful_games(policy: Any, config: PursuitConfig, games: int, seed: int) -> Dataset:
