@@ -34,7 +34,7 @@ from gymnasium import spaces
 from apprentice import registry
 from apprentice.data import Dataset, Trajectory, load_dataset
 from apprentice.envs.pursuit import PursuitConfig, PursuitVectorEnv
-from apprentice.envs.pursuit.exact import MAX_STATES, best_response
+from apprentice.envs.pursuit.exact import MAX_STATES, best_response, n_states
 from apprentice.envs.pursuit.game import observation_bounds
 from apprentice.envs.pursuit.players import (
     EVAL_SEED,
@@ -280,9 +280,7 @@ def _evaluate(state: _State, config: PursuitConfig, args: TeamsArgs, progress: b
 
 def exact_possible(config: PursuitConfig) -> bool:
     """Whether :func:`~apprentice.envs.pursuit.best_response` solves this game."""
-    p = config.width * config.height * 4
-    states = (2**config.n_computers - 1) * p ** (1 + config.n_computers) + p
-    return config.n_humans == 1 and not config.random_goals and states <= MAX_STATES
+    return config.n_humans == 1 and not config.random_goals and n_states(config) <= MAX_STATES
 
 
 def _starts(config: PursuitConfig, games: int) -> np.ndarray:

@@ -338,6 +338,12 @@ class _Solver:
         return q
 
 
+def n_states(config: PursuitConfig) -> int:
+    """States of one human's game against the computer team (see the module docs)."""
+    poses = config.width * config.height * 4
+    return int((2**config.n_computers - 1) * poses ** (1 + config.n_computers) + poses)
+
+
 def best_response(
     config: PursuitConfig | None = None,
     computer: object = None,
@@ -362,8 +368,7 @@ def best_response(
             "best_response: exact for one human with a fixed goal; this game has "
             f"{cfg.n_humans} humans{' and random goals' if cfg.random_goals else ''}"
         )
-    P = cfg.width * cfg.height * 4
-    states = (2**cfg.n_computers - 1) * P ** (1 + cfg.n_computers) + P
+    states = n_states(cfg)
     if states > MAX_STATES:
         raise UserError(
             f"best_response: this game has {states:,} states, more than the {MAX_STATES:,} "
@@ -378,4 +383,4 @@ def best_response(
     return BestResponse(cfg, player.name, values, history, solver)
 
 
-__all__ = ["MAX_STATES", "BestResponse", "best_response"]
+__all__ = ["MAX_STATES", "BestResponse", "best_response", "n_states"]
