@@ -48,7 +48,9 @@ def toy() -> Iterator[registry.Algorithm]:
 def test_every_algorithm_is_registered_once_with_its_kind() -> None:
     import apprentice.runs  # noqa: F401  (imports every algorithm package)
 
-    assert registry.names("learner") == ["a2c", "acktr", "dqn", "ppo", "sac", "td3", "trpo"]
+    assert registry.names("learner") == [
+        *("a2c", "acktr", "crossq", "dqn", "ppo", "sac", "td3", "trpo")
+    ]
     assert registry.names("imitation") == [
         *("airl", "bc", "dac", "dagger", "gail", "iq-learn", "smile", "sqil")
     ]

@@ -1,4 +1,4 @@
-"""SAC and TD3: hand-checked losses, the learner contract, and learning Pendulum."""
+"""SAC, TD3 and CrossQ: hand-checked losses, the learner contract, and learning Pendulum."""
 
 import math
 
@@ -14,13 +14,14 @@ from apprentice.eval import evaluate
 from apprentice.nn.networks import mlp
 from apprentice.nn.policy import load_policy
 from apprentice.nn.squashed_policy import SquashedPolicy, squash_correction
-from apprentice.rl import SAC, TD3, SACConfig, TD3Config, load_learner
+from apprentice.rl import SAC, TD3, CrossQ, CrossQConfig, SACConfig, TD3Config, load_learner
+from apprentice.rl.crossq import RenormTwinCritic
 from apprentice.rl.offpolicy import TwinCritic, clipped_double_q_target, critic_loss
 from apprentice.rl.sac import temperature_loss
 from apprentice.rl.td3 import smoothed_target_actions
 from learner_checks import assert_same_actions, assert_same_state
 
-ALGOS = {"sac": (SAC, SACConfig), "td3": (TD3, TD3Config)}
+ALGOS = {"sac": (SAC, SACConfig), "td3": (TD3, TD3Config), "crossq": (CrossQ, CrossQConfig)}
 TINY = {
     "n_envs": 2,
     "buffer_size": 150,
@@ -113,6 +114,41 @@ def test_twin_critic_members_are_independent_mlps():
     assert x.grad is not None and all(w.grad is None for w in critic.weights)
 
 
+def test_batch_renorm_hand_values():
+    """Warm-up: batch statistics; after: renormalised towards the running ones, r and d clipped."""
+    critic = RenormTwinCritic(1, (), "relu", momentum=0.5, eps=0.0, warmup=1, n=1)
+    h = torch.tensor([[[1.0], [3.0]]])  # one member, two rows: mean 2, std 1
+    # warm-up step: (h - 2) / 1; the running mean moves halfway from 0 to 2, the var from 1 to 1
+    torch.testing.assert_close(
+        critic.normalise(0, h, False, False), torch.tensor([[[-1.0], [1.0]]])
+    )
+    assert critic.mean0.item() == 2.0 / 2 and critic.var0.item() == 1.0
+    # renormalised: r = std / running std = 1, d = (2 - 1) / 1 = 1: the batch is shifted by +1
+    out = critic.normalise(0, h, False, True)
+    torch.testing.assert_close(out, torch.tensor([[[0.0], [2.0]]]))
+    # a batch 10x as spread: r clipped to 3, so the rows land at +-3 (+ d)
+    wide = torch.tensor([[[-10.0], [10.0]]])
+    mean, std = critic.mean0.item(), critic.var0.sqrt().item()
+    d = max(-5.0, min(5.0, (0.0 - mean) / std))
+    torch.testing.assert_close(
+        critic.normalise(0, wide, False, True), torch.tensor([[[-3.0 + d], [3.0 + d]]])
+    )
+    # frozen: the running statistics, nothing updated
+    before = critic.mean0.clone()
+    frozen = critic.normalise(0, h, True, True)
+    torch.testing.assert_close(frozen, (h - before) / critic.var0.sqrt())
+    assert torch.equal(critic.mean0, before)
+
+
+def test_crossq_one_joint_pass_and_no_targets():
+    cls, cfg = tiny("crossq", learning_starts=20, renorm_warmup=0)
+    learner = cls(cfg, seed=0)
+    learner.learn("Pendulum-v1", 40, progress=False)
+    assert learner.critic_target is None
+    assert int(learner.critic.steps) == learner.gradient_steps == 20  # one training pass a step
+    assert "critic_target.weights.0" not in learner.state_tensors()
+
+
 # -- the learner contract ------------------------------------------------------------------------
 @pytest.mark.parametrize("name", ALGOS)
 def test_same_seed_same_state(name):
@@ -147,7 +183,7 @@ def test_saved_policy_acts_identically(name, tmp_path):
     learner = cls(cfg, seed=0)
     policy = learner.learn("Pendulum-v1", 80, progress=False)
     loaded = load_policy(policy.save(tmp_path / "policy"))
-    assert isinstance(loaded, SquashedPolicy) and loaded.stochastic == (name == "sac")
+    assert isinstance(loaded, SquashedPolicy) and loaded.stochastic == (name != "td3")
     assert_same_actions(policy, loaded)
     obs = np.random.default_rng(0).normal(size=(32, 3)).astype(np.float32)
     acts = loaded.act(obs)
@@ -195,7 +231,11 @@ def test_reward_fn_relabels_replayed_transitions(name):
 def test_learns_pendulum(name):
     """Swing-up within a small budget: a random policy scores about -1200, solved about -150."""
     cls, config = ALGOS[name]
-    extra, steps = ({"learning_rate": 1e-3}, 6000) if name == "sac" else ({}, 8000)
+    extra, steps = {
+        "sac": ({"learning_rate": 1e-3}, 6000),
+        "td3": ({}, 8000),
+        "crossq": ({}, 4000),
+    }[name]
     cfg = config(learning_starts=1000, hidden_sizes=(64, 64), **extra)
     policy = cls(cfg, seed=0).learn("Pendulum-v1", steps, progress=False)
     result = evaluate(policy, make_vec("Pendulum-v1", 4), n_episodes=8, deterministic=True, seed=1)

@@ -62,7 +62,7 @@ class DACConfig(OffPolicyImitationConfig):
     """DAC settings; the discriminator's are GAIL's (:class:`~apprentice.il.gail.GAILConfig`)."""
 
     algo: ClassVar[str] = "dac"
-    generators: ClassVar[tuple[str, ...]] = ("sac", "td3", "dqn")
+    generators: ClassVar[tuple[str, ...]] = ("sac", "td3", "crossq", "dqn")
     learner_settings: ClassVar[dict[str, dict[str, Any]]] = {}
     """A built learner keeps its defaults (DQN's learned CartPole-v1 from one demonstration:
     1.00 normalized after 50k env steps)."""

@@ -86,7 +86,7 @@ class OffPolicyImitationConfig:
     """Settings SQIL and IQ-Learn share; the learner's own are its config (``learner.*``)."""
 
     kind: ClassVar[Kind] = "imitation"
-    generators: ClassVar[tuple[str, ...]] = ("dqn", "sac", "td3")
+    generators: ClassVar[tuple[str, ...]] = ("dqn", "sac", "td3", "crossq")
     """The off-policy learners the algorithm runs on."""
     learner_settings: ClassVar[dict[str, dict[str, Any]]] = {
         "dqn": {"learning_rate": 1e-4, "gradient_steps": 64}

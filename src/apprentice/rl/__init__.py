@@ -1,4 +1,4 @@
-"""RL learners: PPO, A2C, TRPO, ACKTR, DQN, SAC and TD3 on Gymnasium vector envs.
+"""RL learners: PPO, A2C, TRPO, ACKTR, DQN, SAC, TD3 and CrossQ on Gymnasium vector envs.
 
 All follow :class:`~apprentice.rl.learner.Learner`: ``learn(env, total_steps, *, reward_fn=None,
 callback=None) -> Policy``, with ``setup``/``collect``/``update`` callable one by one, and
@@ -9,6 +9,7 @@ from a seeded reset, as every ``learn`` call's do).
 from apprentice.rl.a2c import A2C, A2CConfig
 from apprentice.rl.acktr import ACKTR, ACKTRConfig
 from apprentice.rl.common import RewardFn
+from apprentice.rl.crossq import CrossQ, CrossQConfig
 from apprentice.rl.dqn import DQN, DQNConfig
 from apprentice.rl.learner import Learner, load_learner
 from apprentice.rl.onpolicy import OnPolicyConfig
@@ -27,6 +28,8 @@ __all__ = [
     "TRPO",
     "A2CConfig",
     "ACKTRConfig",
+    "CrossQ",
+    "CrossQConfig",
     "DQNConfig",
     "Learner",
     "OnPolicyConfig",

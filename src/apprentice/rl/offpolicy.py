@@ -158,10 +158,13 @@ class TwinCritic(nn.Module):
         for i, (w, b) in enumerate(zip(self.weights, self.biases, strict=True)):
             if frozen:
                 w, b = w.detach(), b.detach()
-            h = torch.baddbmm(b, h, w)
             if i < last:
-                h = self.act(h)
-        return h[..., 0]
+                h = self.act(torch.baddbmm(b, h, w))
+        # the one-unit output layer as a product and a row sum: a batched matmul with one
+        # output column (and its backward's outer products) ran 4x slower on MKL (0.22 ms
+        # against 0.05 ms at 256x256, one thread)
+        q: torch.Tensor = (h * w.transpose(1, 2)).sum(-1) + b[..., 0]
+        return q
 
 
 # -- the loss pieces every off-policy actor-critic shares ----------------------------------------
@@ -201,6 +204,8 @@ class OffPolicyActorCritic(Learner):
     config: OffPolicyConfig
     _policy: SquashedPolicy | None
     stochastic_actor: ClassVar[bool] = True
+    target_critic: ClassVar[bool] = True
+    """Whether the learner keeps Polyak-averaged target critics (CrossQ does not)."""
 
     def _build(self, observation_space: gym.Space[Any], action_space: gym.Space[Any]) -> None:
         cfg = self.config
@@ -216,15 +221,15 @@ class OffPolicyActorCritic(Learner):
         )
         policy.seed(self.seed + 1)  # action sampling independent of self.rng's draws
         self._policy = policy
+        critic_in = input_dim(observation_space) + policy.dim
         with torch.random.fork_rng(devices=[]):
             torch.manual_seed(self.seed + 3)
-            self.critic = TwinCritic(
-                input_dim(observation_space) + policy.dim, cfg.hidden_sizes, cfg.activation
-            )
-        self.critic_target = TwinCritic(
-            input_dim(observation_space) + policy.dim, cfg.hidden_sizes, cfg.activation
-        ).requires_grad_(False)
-        self.critic_target.load_state_dict(self.critic.state_dict())
+            self.critic = self.make_critic(critic_in)
+        self.critic_target: TwinCritic | None = None
+        """Polyak-averaged copies of the critics (None for a learner without targets)."""
+        if self.target_critic:
+            self.critic_target = self.make_critic(critic_in).requires_grad_(False)
+            self.critic_target.load_state_dict(self.critic.state_dict())
         self.generator = torch.Generator().manual_seed(self.seed + 2)
         """Draws replay minibatches and the noise of the update."""
         self.buffer = ReplayBuffer(cfg.buffer_size, observation_space, box)
@@ -242,10 +247,19 @@ class OffPolicyActorCritic(Learner):
         self.optimizer = torch.optim.Adam(
             [*policy.module.parameters(), *self.critic.parameters(), *self.extra_parameters()],
             lr=cfg.learning_rate,
+            betas=self.adam_betas(),
             fused=True,
         )
         """One Adam over every trained parameter: each gradient step is one backward pass of the
         summed losses and one optimizer step (see :meth:`step`)."""
+
+    def make_critic(self, in_dim: int) -> TwinCritic:
+        """The twin critics over ``in_dim`` inputs (observation and unit action)."""
+        return TwinCritic(in_dim, self.config.hidden_sizes, self.config.activation)
+
+    def adam_betas(self) -> tuple[float, float]:
+        """Adam's ``(beta1, beta2)``."""
+        return (0.9, 0.999)
 
     def _build_extra(self) -> None:
         """Create the algorithm's own networks (after the shared ones, before the optimizer)."""
@@ -357,6 +371,8 @@ class OffPolicyActorCritic(Learner):
         actions (the actor's loss) and not the critics.
         """
         critic = self.critic_target if target else self.critic
+        if critic is None:
+            raise UserError(f"{self.algo.upper()} keeps no target critics")
         out: torch.Tensor = critic(torch.cat([x, actions], -1), frozen=frozen)
         return out
 
@@ -378,7 +394,8 @@ class OffPolicyActorCritic(Learner):
         return {}
 
     def _modules(self) -> dict[str, nn.Module]:
-        return {"critic": self.critic, "critic_target": self.critic_target, **self.extra_modules()}
+        targets = {} if self.critic_target is None else {"critic_target": self.critic_target}
+        return {"critic": self.critic, **targets, **self.extra_modules()}
 
     def _optimizers(self) -> dict[str, torch.optim.Optimizer]:
         return {"optimizer": self.optimizer}

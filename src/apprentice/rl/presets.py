@@ -31,7 +31,7 @@ from typing import Any
 
 from apprentice.errors import DataError, UserError
 
-ALGOS = ("ppo", "a2c", "trpo", "acktr", "dqn", "sac", "td3")
+ALGOS = ("ppo", "a2c", "trpo", "acktr", "dqn", "sac", "td3", "crossq")
 """Learners that may have a hyperparameter file (one missing is a learner with no presets)."""
 DEFAULT_HORIZON = 1000
 """Steps per episode assumed for a task that registers no time limit."""

@@ -27,12 +27,14 @@ from apprentice.rl.common import RewardFn, Rollout, call_reward_fn
 
 def polyak(target: nn.Module, online: nn.Module, tau: float) -> None:
     """``theta' <- tau theta + (1 - tau) theta'`` over parameters and float buffers."""
+    pairs = list(zip(target.state_dict().values(), online.state_dict().values(), strict=True))
+    blend = [(t, o) for t, o in pairs if tau < 1.0 and t.is_floating_point()]
     with torch.no_grad():
-        for t, o in zip(target.state_dict().values(), online.state_dict().values(), strict=True):
+        for t, o in pairs:
             if tau >= 1.0 or not t.is_floating_point():
                 t.copy_(o)
-            else:
-                t.lerp_(o, tau)
+        if blend:  # one fused lerp over every tensor
+            torch._foreach_lerp_([t for t, _ in blend], [o for _, o in blend], tau)
 
 
 def rollout_transitions(rollout: Rollout, reward_fn: RewardFn | None) -> Transitions:

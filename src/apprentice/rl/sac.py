@@ -129,6 +129,7 @@ class SAC(OffPolicyActorCritic):
             out["alpha_loss"] = float(loss_alpha.detach())
         self.step(loss)
         if (self.gradient_steps + 1) % cfg.target_update_interval == 0:
+            assert self.critic_target is not None
             polyak(self.critic_target, self.critic, cfg.tau)
         out.update(
             critic_loss=float(loss_critic.detach()),

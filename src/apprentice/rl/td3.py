@@ -112,6 +112,7 @@ class TD3(OffPolicyActorCritic):
             out["actor_loss"] = float(actor_loss.detach())
         self.step(loss)
         if delayed:
+            assert self.critic_target is not None
             polyak(self.critic_target, self.critic, cfg.tau)
             polyak(self.actor_target, actor.module, cfg.tau)
         return out
