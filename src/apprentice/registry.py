@@ -71,9 +71,10 @@ class Task:
     """Where a ``resumable`` algorithm saves its rounds (continued if they are there)."""
     log: RunLog | None = None
     """TensorBoard log of the run."""
-    callback: Callable[[Learner, Mapping[str, float]], None] | None = None
+    callback: Callable[[Learner, Mapping[str, float]], bool | None] | None = None
     """Called with the RL learner in the loop and its metrics after each of its updates (a
-    benchmark's learning curve); algorithms without one ignore it."""
+    benchmark's learning curve, a run's ``--time``); returning False ends training there.
+    Algorithms without a learner ignore it."""
     progress: bool = True
     """Show progress bars."""
 

@@ -47,6 +47,24 @@ EnvOptions = Annotated[
         "else text), e.g. tracks=eval for lane following's held-out tracks.",
     ),
 ]
+TimeLimit = Annotated[
+    str | None,
+    typer.Option(
+        "--time",
+        help="Stop training at this wall time (90s, 30m, 1.5h, 1h30m): policy and checkpoint "
+        "are saved, train.json says it stopped, --resume finishes the steps.",
+    ),
+]
+Target = Annotated[
+    float | None,
+    typer.Option(
+        help="Stop training once the mean return of a periodic evaluation (most likely actions, "
+        "10 episodes, every --eval-every steps) reaches this, e.g. rl-zoo's score.",
+    ),
+]
+EvalEvery = Annotated[
+    int, typer.Option(min=1, help="Env steps between the evaluations of --target.")
+]
 EnvId = Annotated[str, typer.Argument(help="Gymnasium environment id, e.g. CartPole-v1.")]
 DatasetArg = Annotated[str, typer.Argument(help="Dataset folder or Minari id.")]
 DatasetOut = Annotated[str, typer.Option(help="Dataset folder, or a Minari id `name-v0`.")]
@@ -113,3 +131,11 @@ def lazy_group(module: str) -> type[typer.core.TyperGroup]:
             return super().get_command(ctx, cmd_name)
 
     return LazyGroup
+
+
+def budget(time_limit: str | None, target: float | None, eval_every: int) -> Any:
+    """The :class:`~apprentice.runs.budget.Budget` of ``--time``, ``--target``, ``--eval-every``."""
+    from apprentice.runs.budget import Budget, parse_duration
+
+    seconds = None if time_limit is None else parse_duration(time_limit)
+    return Budget(time_s=seconds, target=target, eval_every=eval_every)

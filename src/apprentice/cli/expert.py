@@ -13,11 +13,15 @@ from apprentice import registry
 from apprentice.cli.common import (
     EnvId,
     EnvOptions,
+    EvalEvery,
     JsonOut,
     Overrides,
     Overwrite,
     Quiet,
     RunSeed,
+    Target,
+    TimeLimit,
+    budget,
     check_json,
     console,
     env_kwargs,
@@ -100,11 +104,15 @@ def build() -> typer.Typer:
                 "new opponent (--env-set computer=POLICY)."
             ),
         ] = None,
+        time_limit: TimeLimit = None,
+        target: Target = None,
+        eval_every: EvalEvery = 10_000,
         json_out: JsonOut = None,
         quiet: Quiet = False,
     ) -> None:
         """Train an RL expert on the environment's reward (or a learned one); policy in OUT/policy."""
         check_json(json_out)
+        limits = budget(time_limit, target, eval_every)
         args = ExpertArgs(
             env=env,
             algo=algo,
@@ -120,7 +128,9 @@ def build() -> typer.Typer:
             init=None if init is None else str(init),
         )
         try:
-            result = train_expert(args, out, resume=resume, overwrite=overwrite, progress=not quiet)
+            result = train_expert(
+                args, out, resume=resume, overwrite=overwrite, progress=not quiet, budget=limits
+            )
         except KeyboardInterrupt:
             if (out / "checkpoint" / "learner.json").is_file():
                 err_console.print(

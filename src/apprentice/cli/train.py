@@ -15,11 +15,15 @@ import typer
 from apprentice import registry
 from apprentice.cli.common import (
     EnvOptions,
+    EvalEvery,
     JsonOut,
     Overrides,
     Overwrite,
     Quiet,
     RunSeed,
+    Target,
+    TimeLimit,
+    budget,
     check_json,
     console,
     env_kwargs,
@@ -114,12 +118,18 @@ def _parameters(algorithm: Algorithm) -> list[inspect.Parameter]:
         params.append(
             _option("steps", Annotated[int | None, typer.Option(min=1, help=help_)], None)
         )
+        params.append(_option("time_limit", TimeLimit, None))
+        params.append(_option("target", Target, None))
+        params.append(_option("eval_every", EvalEvery, 10_000))
     return params
 
 
 def _command(algorithm: Algorithm) -> Any:
     def command(**options: Any) -> None:
         check_json(options["json_out"])
+        limits = budget(
+            options.get("time_limit"), options.get("target"), options.get("eval_every", 10_000)
+        )
         args = ImitationArgs(
             algo=algorithm.name,
             env=options["env"],
@@ -138,6 +148,7 @@ def _command(algorithm: Algorithm) -> Any:
             resume=options.get("resume", False),
             overwrite=options["overwrite"],
             progress=not options["quiet"],
+            budget=limits,
         )
         console.print(result.summary())
         write_json(result.to_dict(), options["json_out"])

@@ -506,12 +506,12 @@ def offpolicy_trainer(
         )
         last = [run.learner.env_steps]
 
-        def checkpoint(learner: Learner, metrics: dict[str, float]) -> None:
-            if task.callback is not None:
-                task.callback(learner, metrics)
+        def checkpoint(learner: Learner, metrics: dict[str, float]) -> bool | None:
+            go_on = None if task.callback is None else task.callback(learner, metrics)
             if ckpt is not None and learner.env_steps - last[0] >= config.checkpoint_every:
                 run.save(ckpt)
                 last[0] = learner.env_steps
+            return go_on
 
         start = time.perf_counter()
         try:

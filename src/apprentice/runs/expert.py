@@ -28,6 +28,7 @@ from apprentice.rewards.features import LinearFeatureReward
 from apprentice.rl.common import check_env_id
 from apprentice.rl.learner import Learner, load_learner
 from apprentice.rl.presets import Preset, resolve
+from apprentice.runs.budget import Budget, Watch, stop_text
 from apprentice.runs.folder import RunFolder
 from apprentice.runs.result import RunResult, final_evaluation
 
@@ -127,8 +128,13 @@ def train_expert(
     resume: bool = False,
     overwrite: bool = False,
     progress: bool = True,
+    budget: Budget | None = None,
 ) -> RunResult:
     """Train ``args.algo`` on ``args.env`` into ``out``; return what ``train.json`` holds.
+
+    ``budget`` (``--time``, ``--target``) may end training before ``args.steps``: the run then
+    finishes as a whole one does, its checkpoint still resumable to the full budget, and
+    ``train.json``'s ``stopped`` says why (see :mod:`apprentice.runs.budget`).
 
     With ``args.reward`` (a learned reward folder, e.g. a gail or airl run's ``reward/``), the
     learner optimises that reward instead of the env's (a feature MaxEnt reward, which reads the
@@ -229,6 +235,15 @@ def train_expert(
             lrn.save(ckpt, overwrite=True)
             next_save[0] = lrn.env_steps + args.checkpoint_every
 
+    end = learner.span[1] if resume and learner.span is not None else learner.env_steps + total
+    watch = Watch(budget or Budget(), end, eval_env, seed=learner.seed + 2, then=save_periodically)
+
+    def watched(lrn: Learner, metrics: dict[str, float]) -> bool | None:
+        if watch(lrn, metrics) is False:
+            lrn.save(ckpt, overwrite=True)  # inside learn(): --resume finishes the budget
+            return False
+        return None
+
     log_dir = folder.log_dir(learner.algo)
     steps0, start = learner.env_steps, time.perf_counter()
     try:
@@ -236,9 +251,10 @@ def train_expert(
         if chosen is not None:
             warnings.warn(Note(chosen.line()), stacklevel=2)
         folder.start(dataclasses.asdict(run_args), resume=resume)  # every check is behind us
+        watch.start(learner.env_steps)
         common: dict[str, Any] = {
             "reward_fn": reward_fn,
-            "callback": save_periodically,
+            "callback": watched,
             "log_dir": log_dir,
             "progress": progress,
         }
@@ -247,7 +263,8 @@ def train_expert(
         else:
             learner.learn(env, total, **common)
         train_s = time.perf_counter() - start
-        learner.save(ckpt, overwrite=True)
+        if watch.stopped == "budget":
+            learner.save(ckpt, overwrite=True)
         learner.policy.save(folder.path / "policy", overwrite=True)
         evaluation = final_evaluation(
             learner.policy, eval_env, args.eval_episodes, seed=learner.seed + 1, progress=progress
@@ -265,7 +282,7 @@ def train_expert(
         env_steps=learner.env_steps,
         train_s=train_s,
         eval=evaluation,
-        headline=f"{learner.env_steps} steps ({speed:.0f} steps/s)",
+        headline=f"{learner.env_steps} steps ({speed:.0f} steps/s){stop_text(watch)}",
         policy=str(folder.path / "policy"),
         reward=reward,
         figures={
@@ -273,6 +290,7 @@ def train_expert(
             "checkpoint": str(ckpt),
             "preset": run_args.preset,
             "vectorization": vector.mode,
+            **watch.figures(),
             **_simulator_figures(vector.raw_steps_per_second, speed),
             **(
                 {}

@@ -81,11 +81,20 @@ class RunFolder:
         self._check_not_a_file()
         if not (self.path / needed).exists():
             raise UserError(f"{self.path}: no interrupted run to resume (no {needed} there)")
-        if (self.path / "train.json").is_file():
+        if (self.path / "train.json").is_file() and not self.stopped_early():
             raise UserError(
                 f"{self.path}: the run there is finished, nothing to resume; pass --overwrite to "
                 "train it again"
             )
+
+    def stopped_early(self) -> bool:
+        """Whether the finished run here was stopped by ``--time`` or ``--target`` (resumable)."""
+        try:
+            done = json.loads((self.path / "train.json").read_text())
+        except (OSError, json.JSONDecodeError, UnicodeDecodeError):
+            return False
+        figures = done.get("figures") if isinstance(done, dict) else None
+        return isinstance(figures, dict) and figures.get("stopped") in ("time", "target")
 
     def saved_args(self) -> dict[str, Any] | None:
         """The arguments the run was started with (``args.json``), None if it has none."""

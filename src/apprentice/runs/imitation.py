@@ -31,6 +31,7 @@ from apprentice.registry import Algorithm, Task, Trained
 from apprentice.rl.common import check_env_id
 from apprentice.rl.learner import Learner
 from apprentice.runlog import RunLog
+from apprentice.runs.budget import Budget, Watch, stop_text
 from apprentice.runs.folder import RunFolder
 from apprentice.runs.result import RunResult, final_evaluation
 
@@ -143,8 +144,12 @@ def train_imitation(
     resume: bool = False,
     overwrite: bool = False,
     progress: bool = True,
+    budget: Budget | None = None,
 ) -> RunResult:
     """Train ``args.algo`` on ``args.demos`` in ``args.env`` into ``out``.
+
+    ``budget`` (``--time``, ``--target``) may end the RL learner in the loop's training early
+    (algorithms without one refuse it); ``train.json``'s ``stopped`` says why it ended.
 
     ``args.expert`` labels the rounds of algorithms that ask for labels (default: the expert the
     dataset names) and sets the normalized score (default: the dataset's expert, when it can be
@@ -159,6 +164,12 @@ def train_imitation(
     if args.steps is not None and (algorithm.learner is None or args.steps < 1):
         users = [a.name for a in registry.algorithms() if a.learner is not None]
         raise UserError(f"--steps is the env steps of {_listed(users)} runs, at least 1")
+    if budget is not None and budget.active and algorithm.learner is None:
+        users = [a.name for a in registry.algorithms() if a.learner is not None]
+        raise UserError(
+            f"--time and --target stop the RL learner in the loop of {_listed(users)} runs; "
+            f"{algorithm.name} has none"
+        )
     if resume and overwrite:
         raise UserError("give --resume (continue the run in --out) or --overwrite (replace it)")
     folder = RunFolder(out)
@@ -214,6 +225,10 @@ def train_imitation(
     )
     eval_env = make_vec(env_id, min(8, eval_episodes), **args.env_kwargs)
     log_dir = folder.log_dir(algorithm.name)
+    steps = args.steps or algorithm.learner_steps
+    watch = None
+    if learner is not None:
+        watch = Watch(budget or Budget(), learner.env_steps + (steps or 0), eval_env, seed=seed + 2)
     task = Task(
         env_id=env_id,
         env_kwargs=dict(args.env_kwargs),
@@ -221,15 +236,18 @@ def train_imitation(
         seed=seed,
         expert=labeler,
         learner=learner,
-        steps=args.steps or algorithm.learner_steps,
+        steps=steps,
         folder=folder.path / "rounds" if algorithm.resumable else None,
         progress=progress,
+        callback=watch,
     )
     try:
         # every mistake above is found before the folder is touched
         saved = dataclasses.replace(args, eval_episodes=eval_episodes)
         folder.start(dataclasses.asdict(saved), resume=resume)
         with RunLog(log_dir) as log:
+            if watch is not None:
+                watch.start(learner.env_steps if learner is not None else 0)
             trained, train_s = fit(algorithm, config, dataclasses.replace(task, log=log))
         _save(folder, trained, algorithm.name, env_id, args.env_kwargs)
         evaluation = final_evaluation(
@@ -251,10 +269,11 @@ def train_imitation(
         env_steps=trained.env_steps,
         train_s=train_s,
         eval=evaluation,
-        headline=f"{dataset.n_steps} demonstrated steps, {trained.headline}",
+        headline=f"{dataset.n_steps} demonstrated steps, {trained.headline}"
+        + ("" if watch is None else stop_text(watch)),
         policy=str(folder.path / "policy"),
         reward=None if trained.reward is None else str(folder.path / "reward"),
-        figures=dict(trained.figures),
+        figures={**trained.figures, **({} if watch is None else watch.figures())},
         demos={"path": str(args.demos), **dataset.fingerprint()},
         expert=spec,
         log_dir=str(log_dir),
