@@ -8,6 +8,7 @@ import contextlib
 import json
 import os
 import shutil
+import secrets
 import signal
 import socket
 import subprocess
@@ -140,9 +141,14 @@ def _cluster_pids(port: int) -> dict[int, str]:
     return out
 
 
-LOOPBACK = {**ENV, "RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER": "0"}
+LOOPBACK = {
+    **ENV,
+    "RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER": "0",
+    "RAY_AUTH_TOKEN": secrets.token_hex(16),
+}
 """Ray replaces 127.0.0.1 by the machine's address (its cluster mode); this setting, its own,
-keeps the head and the driver on the loopback address."""
+keeps the head and the driver on the loopback address. The token is the cluster's own: Ray 2.61
+refuses ``ray start`` without one (Rays without token authentication ignore it)."""
 CLUSTER_ENV = {
     **LOOPBACK,
     # notice a dead node within about two seconds (Ray's defaults take about half a minute)

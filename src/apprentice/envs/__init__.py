@@ -14,7 +14,10 @@ works after ``import apprentice`` (or as ``gymnasium.make("apprentice.envs:appre
   (:func:`apprentice.envs.driving.lane_following`; needs the ``box2d`` extra).
 - ``apprentice/FixedHorizon<Task>``: any task whose episodes always last its time limit, as the
   seals benchmark's variants (``apprentice/FixedHorizonCartPole-v1``; :mod:`apprentice.envs.
-  fixed_horizon`).
+  fixed_horizon`): after a termination the episode absorbs.
+- ``apprentice/Continuing<Task>``: the other kind of fixed horizon, seals' MuJoCo tasks: the
+  physics runs on for 1,000 steps, with the position observed (``apprentice/ContinuingHopper-v5``;
+  :mod:`apprentice.envs.continuing`).
 """
 
 from __future__ import annotations
@@ -26,6 +29,7 @@ from typing import Any
 import gymnasium as gym
 from gymnasium.vector import VectorEnv
 
+from apprentice.envs.continuing import register_continuing
 from apprentice.envs.fixed_horizon import (
     FIXED_HORIZON_TASKS,
     fixed_horizon_id,
@@ -48,6 +52,7 @@ if "apprentice/SensorCar-v0" not in gym.registry:
 
 for _task in FIXED_HORIZON_TASKS:
     register_fixed_horizon(fixed_horizon_id(_task))
+register_continuing()
 
 for _name in ("GridWorld", "ObjectWorld"):
     if f"apprentice/{_name}-v0" not in gym.registry:

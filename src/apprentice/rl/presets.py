@@ -23,6 +23,7 @@ anything else) with the learner's ``default`` table.
 
 from __future__ import annotations
 
+import dataclasses
 import tomllib
 from dataclasses import dataclass, field
 from functools import cache
@@ -92,13 +93,34 @@ def table(algo: str) -> dict[str, Any]:
         raise DataError(f"apprentice/rl/hyperparams/{name}: {exc}") from exc
 
 
+VARIANTS = ("apprentice/FixedHorizon", "apprentice/Continuing")
+"""Prefixes of a task's fixed-horizon variants (:mod:`apprentice.envs`), which share its presets."""
+
+
 def presets_for(env_id: str) -> dict[str, Preset]:
-    """Every learner's preset for ``env_id`` (algo -> preset), the best one first."""
+    """Every learner's preset for ``env_id`` (algo -> preset), the best one first.
+
+    A fixed-horizon variant without presets of its own (``apprentice/ContinuingHopper-v5``)
+    takes its task's settings and budget; the task's published and measured scores, which are
+    of another reward and horizon, are left out.
+    """
     found: list[tuple[bool, Preset]] = []
     for algo in ALGOS:
         entry = table(algo).get(env_id)
         if entry is not None:
             found.append((bool(entry.get("best", False)), _preset(env_id, algo, entry)))
+    base = next((env_id[len(p) :] for p in VARIANTS if env_id.startswith(p)), None)
+    if not found and base:
+        return {
+            algo: dataclasses.replace(
+                p,
+                name=f"{env_id}/{algo}",
+                source=f"{base}'s preset ({p.source})",
+                reference=None,
+                measured={},
+            )
+            for algo, p in presets_for(base).items()
+        }
     found.sort(key=lambda item: not item[0])
     return {p.algo: p for _, p in found}
 
