@@ -81,6 +81,8 @@ def test_each_command_takes_the_options_of_its_algorithm(tmp_path: Path) -> None
     assert shared <= options("bc") and not {"--steps", "--resume"} & options("bc")
     assert {"--resume", "--preset"} <= options("dagger") and "--steps" not in options("dagger")
     assert {"--steps", "--preset"} <= options("gail") and "--resume" not in options("gail")
+    assert {"--time", "--target", "--eval-every"} <= options("dac") & options("gail")
+    assert not {"--time", "--target"} & (options("bc") | options("dagger"))
     assert "--preset" not in options("maxent")
 
 

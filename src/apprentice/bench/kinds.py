@@ -577,6 +577,10 @@ register_kind(
 EXPERT_SETTINGS = {
     "steps": "env steps (default: the preset's budget)",
     "set": "FIELD=VALUE settings of the learner, as `apprentice expert train --set`",
+    "time": "stop training at this wall time (`--time`: 90s, 30m, 1h)",
+    "target_fraction": "stop training once an evaluation (every eval_every steps) reaches this "
+    "fraction of the preset's published reference (`--target`): wall time to that score",
+    "eval_every": "env steps between those evaluations (default 10000)",
 }
 
 
@@ -605,18 +609,46 @@ def _check_expert(suite: Suite, where: str) -> None:
                 registry.get(name, "learner")
             except UserError as exc:
                 raise UserError(f"{where}: learner {name!r}: {exc}") from exc
+    for name in suite.settings:
+        try:
+            _expert_budget(suite.settings_for(name))
+        except UserError as exc:
+            raise UserError(f"{where}: [settings.{name}]: {exc}") from exc
+
+
+def _expert_budget(given: Mapping[str, Any], reference: float | None = None) -> Any:
+    """The :class:`~apprentice.runs.budget.Budget` of an expert cell's settings."""
+    from apprentice.runs.budget import Budget, parse_duration
+
+    fraction = given.get("target_fraction")
+    if fraction is not None and not (isinstance(fraction, int | float) and fraction > 0):
+        raise UserError("target_fraction is a positive number (0.9: 90% of the reference)")
+    every = given.get("eval_every", 10_000)
+    if not isinstance(every, int) or every < 1:
+        raise UserError("eval_every is a positive number of env steps")
+    limit = given.get("time")
+    return Budget(
+        time_s=None if limit is None else parse_duration(str(limit), "time"),
+        target=None if fraction is None or reference is None else float(fraction) * reference,
+        eval_every=every,
+        estimate=False,
+    )
 
 
 def _prepare_expert(suite: Suite, cell: Cell, cached: Mapping[str, Any] | None) -> dict[str, Any]:
     """The random policy's return and the preset's reference score of the task."""
     if cached is not None:
         return dict(cached)
+    from apprentice.rl.presets import presets_for
     from apprentice.runs.expert import choose_preset
 
     task = str(cell.params["task"])
     learner = cell.params.get("learner")
     preset = choose_preset(task, None if learner in (None, "auto") else str(learner), "auto")
-    reference = suite.references.get("expert_score", getattr(preset, "reference", None))
+    published = [p.reference for p in presets_for(task).values() if p.reference is not None]
+    # a learner with no preset of the task is held to the best published score of the task
+    default = preset.reference if preset.reference is not None else max(published, default=None)
+    reference = suite.references.get("expert_score", default)
     return {
         "random": measure(_random_policy(task), task, suite.references)["headline"],
         "expert": reference,
@@ -640,6 +672,7 @@ def _run_expert(suite: Suite, cell: Cell, shared: Any) -> dict[str, Any]:
             ),
             Path(tmp) / "run",
             progress=False,
+            budget=_expert_budget(cell.settings, shared.get("expert")),
         )
         figures = measure(load_policy(Path(tmp) / "run" / "policy"), task, suite.references)
     out: dict[str, Any] = {
@@ -647,9 +680,14 @@ def _run_expert(suite: Suite, cell: Cell, shared: Any) -> dict[str, Any]:
         "algo": result.algo,
         "env_steps": result.env_steps,
         "train_s": result.train_s,
+        "steps_per_second": result.figures.get("steps_per_second"),
+        "stopped": result.figures.get("stopped"),
         "random": shared["random"],
         "expert": shared["expert"],
     }
+    if "target" in result.figures:
+        out["target"] = result.figures["target"]
+        out["target_evaluations"] = result.figures["target_evaluations"]
     if shared.get("expert") is not None:
         out["normalized"] = normalized(figures["headline"], shared)
     return out

@@ -51,8 +51,8 @@ TimeLimit = Annotated[
     str | None,
     typer.Option(
         "--time",
-        help="Stop training at this wall time (90s, 30m, 1.5h, 1h30m): policy and checkpoint "
-        "are saved, train.json says it stopped, --resume finishes the steps.",
+        help="Stop training at this wall time (90s, 30m, 1.5h, 1h30m): the policy is saved "
+        "and evaluated as at the end of a run, and train.json says why it stopped.",
     ),
 ]
 Target = Annotated[
