@@ -105,26 +105,37 @@ class RenormTwinCritic(TwinCritic):
         self.register_buffer("steps", torch.zeros((), dtype=torch.int64))
 
     def normalise(self, i: int, h: torch.Tensor, frozen: bool, renorm: bool) -> torch.Tensor:
-        """Layer ``i``'s input ``h`` (``(n, batch, width)``), batch-renormalised."""
+        """Layer ``i``'s input ``h`` (``(n, batch, width)``), batch-renormalised.
+
+        ``scale (r (h - mean_B) / std_B + d) + shift`` is computed as ``h * a + c`` with
+        per-feature ``a`` and ``c``: one pass over ``h`` forward (two with its statistics), a
+        few backward, where the textbook sequence of operations made CrossQ's gradient step
+        about twice SAC's on CPUs.
+        """
         mean: torch.Tensor = getattr(self, f"mean{i}")
         var: torch.Tensor = getattr(self, f"var{i}")
         scale, shift = self.scales[i], self.shifts[i]
         if frozen:
-            scale, shift = scale.detach(), shift.detach()
-            frozen_out: torch.Tensor = (h - mean) * torch.rsqrt(var + self.eps) * scale + shift
-            return frozen_out
-        batch_var, batch_mean = torch.var_mean(h, dim=1, keepdim=True, correction=0)
-        std = torch.sqrt(batch_var + self.eps)
-        x = (h - batch_mean) / std
-        if renorm:
-            running_std = torch.sqrt(var + self.eps)
-            r = (std.detach() / running_std).clamp(1.0 / RMAX, RMAX)
-            d = ((batch_mean.detach() - mean) / running_std).clamp(-DMAX, DMAX)
-            x = x * r + d
-        with torch.no_grad():
-            mean.lerp_(batch_mean, self.momentum)
-            var.lerp_(batch_var, self.momentum)
-        out: torch.Tensor = x * scale + shift
+            a = scale.detach() * torch.rsqrt(var + self.eps)
+            c = shift.detach() - mean * a
+        else:
+            batch_var, batch_mean = torch.var_mean(h, dim=1, keepdim=True, correction=0)
+            inv = torch.rsqrt(batch_var + self.eps)
+            if renorm:
+                running_std = torch.sqrt(var + self.eps)
+                r = (torch.sqrt(batch_var.detach() + self.eps) / running_std).clamp(
+                    1.0 / RMAX, RMAX
+                )
+                d = ((batch_mean.detach() - mean) / running_std).clamp(-DMAX, DMAX)
+                a = scale * inv * r
+                c = shift + scale * d - batch_mean * a
+            else:
+                a = scale * inv
+                c = shift - batch_mean * a
+            with torch.no_grad():
+                mean.lerp_(batch_mean, self.momentum)
+                var.lerp_(batch_var, self.momentum)
+        out: torch.Tensor = torch.addcmul(c, h, a)
         return out
 
     def forward(self, x: torch.Tensor, frozen: bool = False) -> torch.Tensor:
