@@ -114,6 +114,50 @@ def test_twin_critic_members_are_independent_mlps():
     assert x.grad is not None and all(w.grad is None for w in critic.weights)
 
 
+def test_sac_step_losses_equal_a_plain_computation():
+    """The batched critics and the one-pass step give the losses of plain nn.Linear critics."""
+    cls, cfg = tiny("sac")
+    learner = cls(cfg, seed=0)
+    learner.learn("Pendulum-v1", 60, progress=False)
+    actor = learner.actor
+    mb = learner.replay.sample(16, torch.Generator().manual_seed(0))
+    x, next_x = actor.encode(mb["obs"]), actor.encode(mb["next_obs"])
+    a = actor.to_unit(mb["actions"])
+    r, done = torch.from_numpy(mb["rewards"]), torch.from_numpy(mb["terminated"]).float()
+
+    def plain(critic):  # each member as its own nn.Sequential of nn.Linear layers
+        nets = []
+        for i in range(2):
+            net = mlp(4, 1, (16,), "relu")  # Pendulum: 3 observed, 1 action
+            with torch.no_grad():
+                for layer, w, b in zip(net[::2], critic.weights, critic.biases, strict=True):
+                    layer.weight.copy_(w[i].T)
+                    layer.bias.copy_(b[i, 0])
+            nets.append(net)
+        return lambda s, u: torch.stack([n(torch.cat([s, u], -1))[:, 0] for n in nets])
+
+    q, q_target = plain(learner.critic), plain(learner.critic_target)
+    gen = torch.Generator()
+    gen.set_state(learner.generator.get_state())
+    alpha = learner.log_alpha.detach().exp()
+    with torch.no_grad():
+        pi, log_prob = actor.sample(x, gen)  # the step draws the actor's sample first
+        next_a, next_log_prob = actor.sample(next_x, gen)
+        soft = q_target(next_x, next_a).min(0).values - alpha * next_log_prob
+        y = r + cfg.gamma * (1 - done) * soft
+        expected_critic = ((q(x, a) - y) ** 2).mean(1).sum()
+        expected_actor = (alpha * log_prob - q(x, pi).min(0).values).mean()
+    from apprentice.rl.offpolicy import Minibatch
+
+    metrics = learner._gradient_step(
+        Minibatch(
+            x=x, actions=a, rewards=r, terminated=torch.from_numpy(mb["terminated"]), next_x=next_x
+        )
+    )
+    assert metrics["critic_loss"] == pytest.approx(float(expected_critic), rel=1e-5)
+    assert metrics["actor_loss"] == pytest.approx(float(expected_actor), rel=1e-5, abs=1e-6)
+
+
 def test_batch_renorm_hand_values():
     """Warm-up: batch statistics; after: renormalised towards the running ones, r and d clipped."""
     critic = RenormTwinCritic(1, (), "relu", momentum=0.5, eps=0.0, warmup=1, n=1)

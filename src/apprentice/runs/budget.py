@@ -120,9 +120,9 @@ class Watch:
     """``{"env_steps", "train_s", "mean_return"}`` of every target evaluation."""
     expected_s: float | None = None
     """The expected wall time printed (None until then)."""
-    _t0: float | None = None
-    _first: tuple[float, int] | None = None
-    _next_eval: int | None = None
+    _t0: float | None = field(default=None, init=False, repr=False)
+    _first: tuple[float, int] | None = field(default=None, init=False, repr=False)
+    _next_eval: int | None = field(default=None, init=False, repr=False)
 
     def start(self, env_steps: int) -> None:
         """Start the clock (else the first update starts it) at the learner's ``env_steps``."""
