@@ -71,3 +71,11 @@ def test_report_writes_markdown_and_a_self_contained_page(tmp_path: Path) -> Non
 def test_report_of_a_folder_without_a_run_is_an_error(tmp_path: Path) -> None:
     proc = run_cli("bench", "report", tmp_path, cwd=tmp_path)
     assert proc.returncode == 2 and "no suite.json" in proc.stderr
+
+
+def test_a_text_column_counts_its_values() -> None:
+    from apprentice.bench.report import _column
+
+    assert _column([1.0, 2.0]) == "1.50"
+    assert _column(["target", "time", "target"]) == "target 2/3, time 1/3"
+    assert _column([]) == ""

@@ -190,6 +190,16 @@ def _fmt(values: Sequence[float]) -> str:
     return f"{mean:.2f} ± {float(np.std(values, ddof=1)):.2f} ({len(values)})"
 
 
+def _column(values: Sequence[Any]) -> str:
+    """A column's cell: the mean of numbers, else each text with its count (``target 2/3``)."""
+    if not values:
+        return ""
+    if all(isinstance(v, int | float) and not isinstance(v, bool) for v in values):
+        return f"{np.mean(values):.2f}"
+    texts = [str(v) for v in values]
+    return ", ".join(f"{t} {texts.count(t)}/{len(texts)}" for t in dict.fromkeys(texts))
+
+
 def _scores(
     report: Report, suite: Mapping[str, Any], done: Sequence[Mapping[str, Any]], metric: str
 ) -> None:
@@ -224,8 +234,7 @@ def _scores(
             secs = [float(r["result"].get("train_s", r.get("wall_s", 0.0))) for r in recs]
             line.append(_fmt(values))
             for c in columns:
-                got = [float(r["result"][c]) for r in recs if c in r["result"]]
-                line.append(f"{np.mean(got):.2f}" if got else "")
+                line.append(_column([r["result"][c] for r in recs if c in r["result"]]))
             line.append(f"{np.mean(secs):.1f}" if secs else "")
         if published:
             pub = published.get(point)
