@@ -62,6 +62,10 @@ class CrossQConfig(SACConfig):
     """Added to variances before their square root."""
     renorm_warmup: int = 100_000
     """Critic steps that normalise by batch statistics alone, before renormalising."""
+    tau: float = 0.005
+    """Unused: CrossQ keeps no target critics to average."""
+    target_update_interval: int = 1
+    """Unused: CrossQ keeps no target critics to update."""
 
     def __post_init__(self) -> None:
         super().__post_init__()
