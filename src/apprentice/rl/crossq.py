@@ -18,7 +18,9 @@ its own moving output. CrossQ removes them, and with them the lag they put on le
 The actor is SAC's tanh-squashed Gaussian without normalisation, so a CrossQ policy saves,
 loads and plays as a SAC policy does. The paper also normalises the actor and widens the
 critics to 2,048 units on a GPU; on CPUs the default keeps SAC's (256, 256) networks, whose
-gradient step costs about what SAC's does (no target pass, one joint pass of twice the rows).
+gradient step cost 1.2x SAC's on one CPU thread (no target pass, but one joint pass of twice
+the rows and the renormalisation); on Hopper-v5 it reached 90% of rl-zoo's best score in 70k
+env steps (the README's "Continuous control on two cores").
 
 See :mod:`apprentice.rl.offpolicy` for collection, replay and the update-to-data ratio.
 """
