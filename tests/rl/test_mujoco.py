@@ -29,6 +29,8 @@ def test_sac_and_td3_step_hopper_and_resume_exactly(tmp_path):
 
 def test_mujoco_presets_and_expert_train(tmp_path):
     preset = choose_preset("Hopper-v5", None, "auto")
+    assert (preset.name, preset.steps) == ("Hopper-v5/crossq", 100_000)
+    preset = choose_preset("Hopper-v5", "td3", "auto")
     assert (preset.name, preset.steps) == ("Hopper-v5/td3", 300_000)
     assert preset.settings["hidden_sizes"] == [400, 300]
     args = ExpertArgs(

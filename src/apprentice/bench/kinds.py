@@ -548,6 +548,8 @@ def _run_peer(suite: Suite, cell: Cell, shared: Any) -> dict[str, Any]:
         "reached": record.get("reached"),
         "curve": record.get("curve"),
         "peer_version": record.get("version", ""),
+        "peer_env": record.get("env_run", task),
+        "peer_settings": record.get("settings", ""),
     }
 
 

@@ -9,8 +9,13 @@ with ``RolloutInfoWrapper``); GAIL's ``BasicRewardNet`` and AIRL's ``BasicShaped
 ``RunningNorm`` inputs; ``demo_batch_size`` 1024 (or all the demonstrated steps, if fewer),
 ``gen_replay_buffer_capacity`` 512, ``n_disc_updates_per_round`` 8 (GAIL) / 16 (AIRL),
 ``allow_variable_horizon`` (its episodes end early; imitation warns this biases the result).
-SQIL: imitation's ``SQIL`` with its defaults (stable-baselines3's DQN, ``MlpPolicy``) on the same
-8 envs.
+On a MuJoCo task of imitation's own benchmark (``TUNED`` in ``imitation_bc_dagger.py``: Hopper)
+GAIL and AIRL take the settings that benchmark tuned for it instead (its
+``benchmarking/example_{gail,airl}_seals_hopper_best_hp_eval.json``: PPO's rollouts, learning
+rate, epochs and the rest, a 64-64 ReLU policy on running-normalised observations, and the
+reward net's output normalised by a running norm as well).
+SQIL: imitation's ``SQIL`` with its defaults (stable-baselines3's DQN, or its SAC for Box actions,
+``MlpPolicy``) on the same 8 envs.
 Every ``--eval-every`` generator steps (one round; ``--steps`` is rounded up to whole ones) the policy plays ``--check-episodes`` seeded episodes
 (untimed) to find when it first reaches ``--threshold`` of the expert-normalized return; at the
 end it plays ``--eval-episodes`` episodes, episode i from ``reset(seed=1000 + i)``.
@@ -29,18 +34,33 @@ import tempfile
 import time
 from pathlib import Path
 
+import gymnasium as gym
 import numpy as np
+import torch
 from imitation.algorithms.adversarial.airl import AIRL
 from imitation.algorithms.adversarial.gail import GAIL
-from imitation.data.wrappers import RolloutInfoWrapper
-from imitation.rewards.reward_nets import BasicRewardNet, BasicShapedRewardNet
+from imitation.policies.base import NormalizeFeaturesExtractor
+from imitation.rewards.reward_nets import (
+    BasicRewardNet,
+    BasicShapedRewardNet,
+    NormalizedRewardNet,
+    RewardNet,
+)
 from imitation.util.networks import RunningNorm
-from imitation.util.util import make_vec_env
 from stable_baselines3 import PPO
 from stable_baselines3.ppo import MlpPolicy
 
 sys.path.insert(0, str(Path(__file__).parent))
-from imitation_bc_dagger import evaluate, load_demos, policy_act, quiet_logger
+from imitation_bc_dagger import (
+    N_ENVS,
+    evaluate,
+    load_demos,
+    make_venv,
+    peer_env,
+    policy_act,
+    quiet_logger,
+    tuned,
+)
 
 
 def main() -> None:
@@ -62,45 +82,64 @@ def main() -> None:
 
     demos = load_demos(args.demos)[: args.n_traj]
     rng = np.random.default_rng(args.seed)
-    venv = make_vec_env(
-        args.env, rng=rng, n_envs=8, post_wrappers=[lambda env, _: RolloutInfoWrapper(env)]
-    )
+    venv = make_venv(args.env, rng)
+    hp = (tuned(args.env) or {}).get(args.algo)
+    args.settings = tuned(args.env)["source"] if hp else "imitation's defaults"
+    print(f"imitation {args.algo} on {args.env}: runs {peer_env(args.env)}, {args.settings}")
     if args.algo == "sqil":
         run_sqil(args, demos, venv)
         return
-    learner = PPO(
-        env=venv,
-        policy=MlpPolicy,
-        batch_size=64,
-        ent_coef=0.0,
-        learning_rate=0.0004,
-        gamma=0.95,
-        n_epochs=5,
-        seed=args.seed,
-        device="cpu",
-    )
+    if hp is None:  # its GAIL/AIRL tutorials' settings
+        learner = PPO(
+            env=venv,
+            policy=MlpPolicy,
+            batch_size=64,
+            ent_coef=0.0,
+            learning_rate=0.0004,
+            gamma=0.95,
+            n_epochs=5,
+            seed=args.seed,
+            device="cpu",
+        )
+    else:
+        policy_kwargs = {
+            "activation_fn": torch.nn.ReLU,
+            "features_extractor_class": NormalizeFeaturesExtractor,
+            "features_extractor_kwargs": {"normalize_class": RunningNorm},
+            "net_arch": {"pi": [64, 64], "vf": [64, 64]},
+        }
+        ppo = hp["ppo"] | hp["ppo_more"] | hp["ppo_lr"] | hp["ppo_vf"]
+        learner = PPO(
+            env=venv,
+            policy=MlpPolicy,
+            policy_kwargs=policy_kwargs,
+            n_steps=hp["rollout"] // N_ENVS,
+            seed=args.seed,
+            device="cpu",
+            **ppo,
+        )
     n_steps = sum(len(t.acts) for t in demos)
     with tempfile.TemporaryDirectory(prefix="imitation-adv-") as tmp:
         common = {
             "demonstrations": demos,
-            "demo_batch_size": min(1024, n_steps),
-            "gen_replay_buffer_capacity": 512,
+            "demo_batch_size": min(hp["demo_batch_size"] if hp else 1024, n_steps),
+            "gen_replay_buffer_capacity": hp["gen_replay_buffer_capacity"] if hp else 512,
             "venv": venv,
             "gen_algo": learner,
             "allow_variable_horizon": True,
             "custom_logger": quiet_logger(tmp),
             "log_dir": tmp,
         }
-        if args.algo == "gail":
-            net = BasicRewardNet(
-                venv.observation_space, venv.action_space, normalize_input_layer=RunningNorm
-            )
-            trainer = GAIL(reward_net=net, n_disc_updates_per_round=8, **common)
-        else:
-            net = BasicShapedRewardNet(
-                venv.observation_space, venv.action_space, normalize_input_layer=RunningNorm
-            )
-            trainer = AIRL(reward_net=net, n_disc_updates_per_round=16, **common)
+        shaped = args.algo == "airl"
+        net: RewardNet = (BasicShapedRewardNet if shaped else BasicRewardNet)(
+            venv.observation_space, venv.action_space, normalize_input_layer=RunningNorm
+        )
+        if hp is not None:
+            net = NormalizedRewardNet(net, normalize_output_layer=RunningNorm)
+        updates = hp["n_disc_updates_per_round"] if hp else (16 if shaped else 8)
+        trainer = (AIRL if shaped else GAIL)(
+            reward_net=net, n_disc_updates_per_round=updates, **common
+        )
         span = args.expert_return - args.random_return
         train_s, reached, done = 0.0, None, 0
         while done < args.steps:
@@ -137,6 +176,8 @@ def write_record(
         "env_steps": env_steps,
         "train_s": train_s,
         "reached": reached,
+        "env_run": peer_env(args.env)[0],
+        "settings": args.settings,
     }
     args.out.write_text(json.dumps(record, indent=2) + "\n")
 
@@ -145,10 +186,16 @@ def run_sqil(args: argparse.Namespace, demos: list, venv: object) -> None:
     """imitation's SQIL (DQN, its defaults) in one ``train`` call, checked every ``--eval-every``
     steps by a callback whose time is taken out of the clock."""
     from imitation.algorithms.sqil import SQIL
+    from stable_baselines3 import DQN, SAC
     from stable_baselines3.common.callbacks import BaseCallback
 
+    box = isinstance(venv.action_space, gym.spaces.Box)
     trainer = SQIL(
-        venv=venv, demonstrations=demos, policy="MlpPolicy", rl_kwargs={"seed": args.seed}
+        venv=venv,
+        demonstrations=demos,
+        policy="MlpPolicy",
+        rl_algo_class=SAC if box else DQN,
+        rl_kwargs={"seed": args.seed},
     )
     span = args.expert_return - args.random_return
     state = {"reached": None, "eval_s": 0.0, "next": args.eval_every}

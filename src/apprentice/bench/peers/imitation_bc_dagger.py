@@ -15,6 +15,11 @@ For each env, number of demo episodes k and seed it trains, as a user of imitati
   rounds, each collecting at least ``--dagger-steps-per-round`` steps with the expert labelling
   and then training BC for N batches on all data so far.
 
+On a MuJoCo task of imitation's own benchmark (:data:`TUNED`: Hopper) both use the settings that
+benchmark tuned for it instead, as its ``train_imitation`` script runs them: BC for 20 epochs,
+DAgger for 100k env steps with an exponential beta schedule. Gymnasium 0.29 has no ``-v5``
+MuJoCo tasks; :func:`peer_env` says what runs in their place.
+
 Each trained policy then plays ``--eval-episodes`` episodes with deterministic actions, episode i
 from ``reset(seed=1000 + i)``. Training time (``time.perf_counter``, training only) and, for
 DAgger, the env steps it took are recorded.
@@ -46,10 +51,12 @@ import gymnasium as gym
 import numpy as np
 import torch
 from imitation.algorithms import bc
-from imitation.algorithms.dagger import SimpleDAggerTrainer
+from imitation.algorithms.dagger import ExponentialBetaSchedule, SimpleDAggerTrainer
 from imitation.data import types
 from imitation.data.wrappers import RolloutInfoWrapper
+from imitation.policies.base import FeedForward32Policy, NormalizeFeaturesExtractor
 from imitation.util import logger as imit_logger
+from imitation.util.networks import RunningNorm
 from imitation.util.util import make_vec_env
 from safetensors.torch import load_file
 from stable_baselines3.common.policies import BasePolicy
@@ -72,14 +79,24 @@ EVAL_SEED = 1000
 
 
 class ExpertNet(nn.Module):
-    """An apprentice MLP policy: optional observation standardisation, then the net; argmax acts."""
+    """An apprentice MLP policy: optional observation standardisation, then the net.
+
+    A Discrete policy (kind ``torch`` or ``q``) acts by argmax; a ``squashed`` one (SAC, TD3,
+    CrossQ) by ``tanh`` of its mean, mapped onto the Box's bounds, as apprentice's deterministic
+    actions are.
+    """
 
     def __init__(
-        self, net: nn.Sequential, stats: tuple[torch.Tensor, torch.Tensor] | None, start: int
+        self,
+        net: nn.Sequential,
+        stats: tuple[torch.Tensor, torch.Tensor] | None,
+        start: int,
+        box: tuple[np.ndarray, np.ndarray] | None = None,
     ) -> None:
         super().__init__()
         self.net = net
         self.start = start
+        self.box = box
         self.obs_mean: torch.Tensor | None
         self.obs_var: torch.Tensor | None
         if stats is None:
@@ -96,11 +113,21 @@ class ExpertNet(nn.Module):
         out: torch.Tensor = self.net(x)
         return out
 
+    @property
+    def n_out(self) -> int:
+        """Actions per row: the Discrete space's n, or the Box's dimension."""
+        return len(self.box[0]) if self.box is not None else int(self.net[-1].out_features)
+
     @torch.no_grad()
     def act(self, obs: np.ndarray | torch.Tensor) -> np.ndarray:
-        """Greedy actions (argmax of logits or Q-values) for a batch, in the space's units."""
+        """Deterministic actions for a batch, in the space's units."""
         x = obs if isinstance(obs, torch.Tensor) else torch.as_tensor(np.asarray(obs))
-        return (self(x).argmax(-1) + self.start).numpy()
+        out = self(x)
+        if self.box is None:
+            return (out.argmax(-1) + self.start).numpy()
+        low, high = self.box
+        unit = torch.tanh(out[:, : len(low)]).numpy()  # a stochastic actor's mean comes first
+        return np.clip(low + (unit + 1.0) * (high - low) / 2.0, low, high).astype(np.float32)
 
 
 def _mlp(tensors: dict[str, torch.Tensor], hidden: list[int], activation: str) -> nn.Sequential:
@@ -124,24 +151,39 @@ def _mlp(tensors: dict[str, torch.Tensor], hidden: list[int], activation: str) -
 
 
 def load_expert(folder: Path) -> ExpertNet:
-    """An apprentice policy folder of kind ``torch`` (MLP, Discrete actions) or ``q``."""
+    """An apprentice policy folder of kind ``torch`` or ``q`` (MLP, Discrete actions) or
+    ``squashed`` (MLP, Box actions)."""
     config = json.loads((folder / "config.json").read_text())
     kind = config.get("kind")
-    if kind not in ("torch", "q"):
-        raise SystemExit(f"{folder}: expert kind {kind!r} is not supported (use torch or q)")
+    if kind not in ("torch", "q", "squashed"):
+        raise SystemExit(
+            f"{folder}: expert kind {kind!r} is not supported (use torch, q or squashed)"
+        )
     arch = config.get("architecture") or {}
     if arch.get("network", "mlp") != "mlp":
         raise SystemExit(f"{folder}: only MLP experts are supported, got {arch.get('network')!r}")
     act_space = config.get("action_space", "{}")
     act_space = json.loads(act_space) if isinstance(act_space, str) else act_space
-    if act_space.get("type") != "Discrete":
-        raise SystemExit(f"{folder}: only Discrete action spaces are supported, got {act_space}")
+    wanted = "Box" if kind == "squashed" else "Discrete"
+    if act_space.get("type") != wanted:
+        raise SystemExit(
+            f"{folder}: a {kind} expert needs a {wanted} action space, got {act_space}"
+        )
     default_act = "tanh" if kind == "torch" else "relu"
     hidden = [int(h) for h in arch.get("hidden_sizes", (64, 64))]
     activation = arch.get("activation", default_act)
     tensors = dict(load_file(folder / "model.safetensors"))
     stats = None
-    if kind == "torch":
+    box = None
+    if kind == "squashed":
+        box = (
+            np.asarray(act_space["low"], dtype=np.float32).reshape(-1),
+            np.asarray(act_space["high"], dtype=np.float32).reshape(-1),
+        )
+        if config.get("normalize_obs", False):
+            stats = (tensors.pop("obs_mean"), tensors.pop("obs_var"))
+        tensors = {k.removeprefix("net."): v for k, v in tensors.items() if k.startswith("net.")}
+    elif kind == "torch":
         if "log_std" in tensors:
             raise SystemExit(
                 f"{folder}: a Gaussian (Box-action) policy; only Discrete is supported"
@@ -150,9 +192,11 @@ def load_expert(folder: Path) -> ExpertNet:
             stats = (tensors.pop("obs_mean"), tensors.pop("obs_var"))
         tensors = {k.removeprefix("net."): v for k, v in tensors.items() if k.startswith("net.")}
     net = _mlp(tensors, hidden, activation)
-    expert = ExpertNet(net, stats, int(act_space.get("start", 0)))
-    if int(net[-1].out_features) != int(act_space["n"]):
-        raise SystemExit(f"{folder}: the net has {net[-1].out_features} outputs for {act_space}")
+    expert = ExpertNet(net, stats, int(act_space.get("start", 0)), box)
+    outputs = int(net[-1].out_features)
+    fits = outputs in (expert.n_out, 2 * expert.n_out) if box else outputs == int(act_space["n"])
+    if not fits:
+        raise SystemExit(f"{folder}: the net has {outputs} outputs for {act_space}")
     return expert.eval()
 
 
@@ -168,8 +212,7 @@ class ExpertPolicy(BasePolicy):
         self.expert = expert
 
     def _predict(self, observation: Any, deterministic: bool = False) -> torch.Tensor:
-        with torch.no_grad():
-            return self.expert(observation).argmax(-1) + self.expert.start
+        return torch.as_tensor(self.expert.act(observation))
 
 
 # --- demos: apprentice's ExpertDataset .npz export -> imitation Trajectories --------------------
@@ -231,42 +274,133 @@ def quiet_logger(folder: str) -> imit_logger.HierarchicalLogger:
     return imit_logger.configure(folder=folder, format_strs=[])
 
 
+TUNED: dict[str, dict[str, Any]] = {
+    "Hopper": {
+        "source": "imitation's benchmark settings for seals/Hopper-v0 "
+        "(benchmarking/example_{bc,dagger,gail,airl}_seals_hopper_best_hp_eval.json)",
+        "bc": {"batch_size": 64, "l2_weight": 1.3610189916104634e-6, "lr": 7.172435323620212e-4}
+        | {"n_epochs": 20},
+        "dagger": {"batch_size": 16, "l2_weight": 1e-4, "lr": 1e-3, "n_epochs": 1}
+        | {"beta_decay": 0.7, "round_min_episodes": 10, "total_timesteps": 100_000},
+        "gail": {"demo_batch_size": 128, "gen_replay_buffer_capacity": 4096}
+        | {"n_disc_updates_per_round": 8, "rollout": 4096}
+        | {"ppo": {"batch_size": 512, "clip_range": 0.1, "ent_coef": 0.001255299425412744}}
+        | {"ppo_more": {"gae_lambda": 0.98, "gamma": 0.995, "max_grad_norm": 0.9}}
+        | {"ppo_lr": {"learning_rate": 4.3984856156897565e-5, "n_epochs": 20}}
+        | {"ppo_vf": {"vf_coef": 0.20315938606555833}},
+        "airl": {"demo_batch_size": 2048, "gen_replay_buffer_capacity": 8192}
+        | {"n_disc_updates_per_round": 16, "rollout": 8192}
+        | {"ppo": {"batch_size": 512, "clip_range": 0.1, "ent_coef": 0.009709494745755033}}
+        | {"ppo_more": {"gae_lambda": 0.98, "gamma": 0.995, "max_grad_norm": 0.9}}
+        | {"ppo_lr": {"learning_rate": 0.0005807211840258373, "n_epochs": 20}}
+        | {"ppo_vf": {"vf_coef": 0.20315938606555833}},
+    }
+}
+"""imitation's own tuned settings per MuJoCo task (its benchmark, on the seals variant), which
+a user of imitation on that task would start from; tasks not here get its defaults."""
+
+
+def tuned(env_id: str) -> dict[str, Any] | None:
+    """imitation's tuned settings for ``env_id``'s robot (``Hopper-v5``, its continuing variant)."""
+    name = env_id.rsplit("/", 1)[-1].rsplit("-v", 1)[0].removeprefix("Continuing")
+    return TUNED.get(name)
+
+
+def peer_env(env_id: str) -> tuple[str, dict[str, Any]]:
+    """``env_id`` as this gymnasium (0.29) makes it: the id and its keyword arguments.
+
+    gymnasium 0.29 has MuJoCo ``-v4`` tasks, not ``-v5``: a ``-v5`` id runs as its ``-v4``, the
+    same model, observation and reward but for one step (v4 also pays the alive bonus on the
+    step that ends an episode). apprentice's continuing-physics variants
+    (``apprentice/ContinuingHopper-v5``) are rebuilt from the same arguments apprentice gives
+    them: no termination when unhealthy, the position observed, 1,000 steps.
+    """
+    kwargs: dict[str, Any] = {}
+    if env_id.startswith("apprentice/Continuing"):
+        env_id = env_id.removeprefix("apprentice/Continuing")
+        kwargs = {"terminate_when_unhealthy": False, "max_episode_steps": 1000}
+        kwargs["exclude_current_positions_from_observation"] = False
+    if env_id not in gym.registry and env_id.endswith("-v5"):
+        env_id = env_id.removesuffix("-v5") + "-v4"
+    return env_id, kwargs
+
+
+def make_env(env_id: str) -> gym.Env[Any, Any]:
+    name, kwargs = peer_env(env_id)
+    return gym.make(name, **kwargs)
+
+
+def make_venv(env_id: str, rng: np.random.Generator, n_envs: int = N_ENVS) -> VecEnv:
+    """imitation's vector env (``make_vec_env`` with ``RolloutInfoWrapper``) for ``env_id``."""
+    name, kwargs = peer_env(env_id)
+    steps = kwargs.pop("max_episode_steps", None)
+    return make_vec_env(
+        name,
+        rng=rng,
+        n_envs=n_envs,
+        max_episode_steps=steps,
+        env_make_kwargs=kwargs or None,
+        post_wrappers=[lambda env, _: RolloutInfoWrapper(env)],
+    )
+
+
 def make_bc(
     env: gym.Env[Any, Any] | VecEnv,
     rng: np.random.Generator,
     batch_size: int,
     logger: imit_logger.HierarchicalLogger,
     demonstrations: Any = None,
+    hp: dict[str, Any] | None = None,
 ) -> bc.BC:
-    """imitation's BC with its defaults (policy, optimizer, ent_weight, l2_weight)."""
+    """imitation's BC: its defaults, or its benchmark's tuned ``hp`` (batch, lr, l2, and its
+    ``FeedForward32Policy`` with a running normalisation of observations)."""
+    if hp is None:
+        extra: dict[str, Any] = {"batch_size": batch_size}
+    else:
+        policy = FeedForward32Policy(
+            env.observation_space,
+            env.action_space,
+            lr_schedule=lambda _: hp["lr"],
+            features_extractor_class=NormalizeFeaturesExtractor,
+            features_extractor_kwargs={"normalize_class": RunningNorm},
+        )
+        extra = {"policy": policy, "batch_size": hp["batch_size"], "l2_weight": hp["l2_weight"]}
+        extra["optimizer_kwargs"] = {"lr": hp["lr"]}
     return bc.BC(
         observation_space=env.observation_space,
         action_space=env.action_space,
         rng=rng,
         demonstrations=demonstrations,
-        batch_size=batch_size,
         device="cpu",
         custom_logger=logger,
+        **extra,
     )
 
 
-def bc_train_kwargs(n_batches: int) -> dict[str, Any]:
+def bc_train_kwargs(n_batches: int | None, n_epochs: int | None = None) -> dict[str, Any]:
     # log_rollouts_venv=None: DAgger would otherwise roll the policy out for stats every 500
     # batches inside the timed training (plain BC.train() does not by default)
-    return {"n_batches": n_batches, "log_rollouts_venv": None, "progress_bar": False}
+    budget = {"n_batches": n_batches} if n_epochs is None else {"n_epochs": n_epochs}
+    return {**budget, "log_rollouts_venv": None, "progress_bar": False}
 
 
 def run_bc(
     env_id: str, demos: list[types.Trajectory], seed: int, args: argparse.Namespace, tmp: str
 ) -> tuple[BasePolicy, dict[str, Any]]:
     torch.manual_seed(seed)
-    env = gym.make(env_id)
-    trainer = make_bc(env, np.random.default_rng(seed), args.batch_size, quiet_logger(tmp), demos)
+    hp = (tuned(env_id) or {}).get("bc")
+    env = make_env(env_id)
+    rng = np.random.default_rng(seed)
+    trainer = make_bc(env, rng, args.batch_size, quiet_logger(tmp), demos, hp)
     env.close()
     start = time.perf_counter()
-    trainer.train(**bc_train_kwargs(args.bc_batches))
+    trainer.train(**bc_train_kwargs(args.bc_batches, hp and hp["n_epochs"]))
     train_s = time.perf_counter() - start
-    return trainer.policy, {"train_s": train_s, "env_steps": 0, "n_batches": args.bc_batches}
+    if hp is None:
+        n_batches = args.bc_batches
+    else:  # its loader drops the last, partial batch of each epoch
+        n_batches = hp["n_epochs"] * (sum(len(t) for t in demos) // hp["batch_size"])
+    return trainer.policy, {"train_s": train_s, "env_steps": 0, "n_batches": n_batches}
 
 
 def run_dagger(
@@ -279,14 +413,8 @@ def run_dagger(
 ) -> tuple[BasePolicy, dict[str, Any]]:
     torch.manual_seed(seed)
     rng = np.random.default_rng(seed)
-    venv = StepCounter(
-        make_vec_env(
-            env_id,
-            rng=rng,
-            n_envs=N_ENVS,
-            post_wrappers=[lambda env, _: RolloutInfoWrapper(env)],
-        )
-    )
+    hp = (tuned(env_id) or {}).get("dagger")
+    venv = StepCounter(make_venv(env_id, rng))
     logger = quiet_logger(tmp)
     trainer = SimpleDAggerTrainer(
         venv=venv,
@@ -294,14 +422,21 @@ def run_dagger(
         expert_policy=ExpertPolicy(expert, venv),
         rng=rng,
         expert_trajs=demos,
-        bc_trainer=make_bc(venv, rng, args.batch_size, logger),
+        bc_trainer=make_bc(venv, rng, args.batch_size, logger, hp=hp),
         custom_logger=logger,
+        **({} if hp is None else {"beta_schedule": ExponentialBetaSchedule(hp["beta_decay"])}),
     )
     start = time.perf_counter()
+    if hp is not None:  # imitation's benchmark protocol: one train() call over its budget
+        trainer.train(
+            total_timesteps=hp["total_timesteps"],
+            rollout_round_min_episodes=hp["round_min_episodes"],
+            bc_train_kwargs=bc_train_kwargs(None, hp["n_epochs"]),
+        )
     # One train() call per round: each runs exactly one round of >= S steps (a single call with
     # total_timesteps = R*S can run fewer rounds when a round overshoots S, e.g. 8 CartPole
     # episodes of 500 steps ending together).
-    for _ in range(args.dagger_rounds):
+    for _ in range(args.dagger_rounds if hp is None else 0):
         trainer.train(
             total_timesteps=args.dagger_steps_per_round,
             rollout_round_min_timesteps=args.dagger_steps_per_round,
@@ -311,26 +446,29 @@ def run_dagger(
     venv.close()
     demo_steps = sum(len(t) for t in demos)
     labelled = sum(len(t) for t in getattr(trainer, "_all_demos", [])) - demo_steps
+    per_round = args.bc_batches if hp is None else None  # epochs: rounds differ in batches
     return trainer.policy, {
         "train_s": train_s,
         "env_steps": venv.steps,
-        "n_batches": args.bc_batches * trainer.round_num,
+        "n_batches": per_round and per_round * trainer.round_num,
         "dagger_rounds": trainer.round_num,
-        "n_batches_per_round": args.bc_batches,
+        "n_batches_per_round": per_round,
         "labelled_steps": labelled,  # steps of finished episodes, what DAgger trains on
     }
 
 
 def evaluate(act: Any, env_id: str, episodes: int) -> tuple[float, float]:
     """Mean and std of the return of ``act(obs_batch) -> action_batch`` over seeded episodes."""
-    env = gym.make(env_id)
+    env = make_env(env_id)
+    discrete = isinstance(env.action_space, gym.spaces.Discrete)
     returns = []
     for i in range(episodes):
         obs, _ = env.reset(seed=EVAL_SEED + i)
         total, done = 0.0, False
         while not done:
+            action = np.asarray(act(obs[None]))
             obs, reward, terminated, truncated, _ = env.step(
-                int(np.asarray(act(obs[None])).reshape(-1)[0])
+                int(action.reshape(-1)[0]) if discrete else action.reshape(env.action_space.shape)
             )
             total += float(reward)
             done = terminated or truncated
@@ -401,17 +539,17 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
 
 
 def check_spaces(env_id: str, demos: list[types.Trajectory], expert: ExpertNet) -> None:
-    env = gym.make(env_id)
-    obs_shape, n_actions = env.observation_space.shape, int(env.action_space.n)
+    env = make_env(env_id)
+    obs_shape, space = env.observation_space.shape, env.action_space
     env.close()
+    n_actions = (
+        int(space.n) if isinstance(space, gym.spaces.Discrete) else int(np.prod(space.shape))
+    )
     if demos[0].obs.shape[1:] != obs_shape:
         raise SystemExit(
             f"demos hold observations of shape {demos[0].obs.shape[1:]}, {env_id} {obs_shape}"
         )
-    if (
-        expert.net[0].in_features != int(np.prod(obs_shape))
-        or expert.net[-1].out_features != n_actions
-    ):
+    if expert.net[0].in_features != int(np.prod(obs_shape)) or expert.n_out != n_actions:
         raise SystemExit(f"the expert's net does not fit {env_id}'s spaces")
 
 
@@ -444,7 +582,11 @@ def main(argv: list[str] | None = None) -> None:
         args.out.parent.mkdir(parents=True, exist_ok=True)
         args.out.write_text(json.dumps(records, indent=1) + "\n")  # rewritten as records come
 
-    base = {"lib": "imitation", "env": args.env}
+    name, kwargs = peer_env(args.env)
+    hp = tuned(args.env)
+    base = {"lib": "imitation", "env": args.env, "env_run": name, "env_kwargs": kwargs}
+    base["settings"] = hp["source"] if hp else "imitation's defaults"
+    print(f"imitation on {args.env}: runs {name} {kwargs or ''}, {base['settings']}", flush=True)
     if args.eval_expert:
         mean, std = evaluate(expert.act, args.env, args.eval_episodes)
         emit(
