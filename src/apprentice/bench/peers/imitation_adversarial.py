@@ -108,7 +108,6 @@ def main() -> None:
             "features_extractor_kwargs": {"normalize_class": RunningNorm},
             "net_arch": {"pi": [64, 64], "vf": [64, 64]},
         }
-        ppo = hp["ppo"] | hp["ppo_more"] | hp["ppo_lr"] | hp["ppo_vf"]
         learner = PPO(
             env=venv,
             policy=MlpPolicy,
@@ -116,7 +115,7 @@ def main() -> None:
             n_steps=hp["rollout"] // N_ENVS,
             seed=args.seed,
             device="cpu",
-            **ppo,
+            **hp["ppo"],
         )
     n_steps = sum(len(t.acts) for t in demos)
     with tempfile.TemporaryDirectory(prefix="imitation-adv-") as tmp:

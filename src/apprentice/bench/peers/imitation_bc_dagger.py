@@ -278,22 +278,55 @@ TUNED: dict[str, dict[str, Any]] = {
     "Hopper": {
         "source": "imitation's benchmark settings for seals/Hopper-v0 "
         "(benchmarking/example_{bc,dagger,gail,airl}_seals_hopper_best_hp_eval.json)",
-        "bc": {"batch_size": 64, "l2_weight": 1.3610189916104634e-6, "lr": 7.172435323620212e-4}
-        | {"n_epochs": 20},
-        "dagger": {"batch_size": 16, "l2_weight": 1e-4, "lr": 1e-3, "n_epochs": 1}
-        | {"beta_decay": 0.7, "round_min_episodes": 10, "total_timesteps": 100_000},
-        "gail": {"demo_batch_size": 128, "gen_replay_buffer_capacity": 4096}
-        | {"n_disc_updates_per_round": 8, "rollout": 4096}
-        | {"ppo": {"batch_size": 512, "clip_range": 0.1, "ent_coef": 0.001255299425412744}}
-        | {"ppo_more": {"gae_lambda": 0.98, "gamma": 0.995, "max_grad_norm": 0.9}}
-        | {"ppo_lr": {"learning_rate": 4.3984856156897565e-5, "n_epochs": 20}}
-        | {"ppo_vf": {"vf_coef": 0.20315938606555833}},
-        "airl": {"demo_batch_size": 2048, "gen_replay_buffer_capacity": 8192}
-        | {"n_disc_updates_per_round": 16, "rollout": 8192}
-        | {"ppo": {"batch_size": 512, "clip_range": 0.1, "ent_coef": 0.009709494745755033}}
-        | {"ppo_more": {"gae_lambda": 0.98, "gamma": 0.995, "max_grad_norm": 0.9}}
-        | {"ppo_lr": {"learning_rate": 0.0005807211840258373, "n_epochs": 20}}
-        | {"ppo_vf": {"vf_coef": 0.20315938606555833}},
+        "bc": {
+            "batch_size": 64,
+            "l2_weight": 1.3610189916104634e-6,
+            "lr": 7.172435323620212e-4,
+            "n_epochs": 20,
+        },
+        "dagger": {
+            "batch_size": 16,
+            "l2_weight": 1e-4,
+            "lr": 1e-3,
+            "n_epochs": 1,
+            "beta_decay": 0.7,
+            "round_min_episodes": 10,
+            "total_timesteps": 100_000,
+        },
+        "gail": {
+            "demo_batch_size": 128,
+            "gen_replay_buffer_capacity": 4096,
+            "n_disc_updates_per_round": 8,
+            "rollout": 4096,  # env steps per round, over the 8 envs
+            "ppo": {
+                "batch_size": 512,
+                "clip_range": 0.1,
+                "ent_coef": 0.001255299425412744,
+                "gae_lambda": 0.98,
+                "gamma": 0.995,
+                "learning_rate": 4.3984856156897565e-5,
+                "max_grad_norm": 0.9,
+                "n_epochs": 20,
+                "vf_coef": 0.20315938606555833,
+            },
+        },
+        "airl": {
+            "demo_batch_size": 2048,
+            "gen_replay_buffer_capacity": 8192,
+            "n_disc_updates_per_round": 16,
+            "rollout": 8192,
+            "ppo": {
+                "batch_size": 512,
+                "clip_range": 0.1,
+                "ent_coef": 0.009709494745755033,
+                "gae_lambda": 0.98,
+                "gamma": 0.995,
+                "learning_rate": 0.0005807211840258373,
+                "max_grad_norm": 0.9,
+                "n_epochs": 20,
+                "vf_coef": 0.20315938606555833,
+            },
+        },
     }
 }
 """imitation's own tuned settings per MuJoCo task (its benchmark, on the seals variant), which
