@@ -14,6 +14,7 @@ from __future__ import annotations
 import base64
 import html
 import io
+import textwrap
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -419,6 +420,12 @@ def _png(fig: Any) -> bytes:
     return buf.getvalue()
 
 
+def _suptitle(fig: Any, text: str) -> None:
+    """A figure title wrapped to the figure's width (a one-panel figure cut a long one off)."""
+    chars = max(20, int(fig.get_figwidth() * 10))  # about 10 characters an inch at 10 pt
+    fig.suptitle(textwrap.fill(text, chars), fontsize=10)
+
+
 def _figures(
     report: Report, suite: Mapping[str, Any], done: Sequence[Mapping[str, Any]], metric: str
 ) -> None:
@@ -468,7 +475,7 @@ def _figures(
         for ax in list(axes.flat)[len(tasks) :]:
             ax.axis("off")
         axes.flat[0].legend(fontsize=7)
-        fig.suptitle(f"{metric} against the number of demonstrations (mean ± s.e. over seeds)")
+        _suptitle(fig, f"{metric} against the number of demonstrations (mean ± s.e. over seeds)")
         fig.tight_layout()
         report.figure(
             "score_vs_demos.png",
@@ -502,7 +509,7 @@ def _figures(
         for ax in list(axes.flat)[len(tasks) :]:
             ax.axis("off")
         axes.flat[0].legend(fontsize=7)
-        fig.suptitle("Learning curves (mean over runs; band: min to max)")
+        _suptitle(fig, "Learning curves (mean over runs; band: min to max)")
         fig.tight_layout()
         report.figure(
             "curves.png",
