@@ -19,7 +19,7 @@ import sys
 import time
 import traceback
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from datetime import UTC, datetime
 from typing import Any
 
@@ -203,7 +203,8 @@ def _drive(
             shared_refs[group] = ref
             preparing[ref] = group
         shared = None if group is None else shared_refs.get(group)
-        pending[cell_task.remote(suite, cell, shared)] = cell
+        working = replace(cell, folder=str(store.cell_folder(cell.key)))
+        pending[cell_task.remote(suite, working, shared)] = cell
     failed = 0
     bar = _Bar(len(todo), progress and not is_quiet(), suite.name)
     with bar:
@@ -229,6 +230,7 @@ def _drive(
                 else:
                     record.update(status="ok", **got)
                 store.append(record)
+                store.drop_cell_folder(cell.key)
                 bar.advance()
                 bar.status(running=round((total_cpus - free) / kind.cpus), failed=failed)
                 if echo is not None and not bar.shown:

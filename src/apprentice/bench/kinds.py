@@ -26,7 +26,7 @@ import sys
 import tempfile
 import time
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -218,27 +218,69 @@ def normalized(ret: float, shared: Mapping[str, Any]) -> float:
 
 
 class Curve:
-    """A learning curve: every ``every`` env steps, 10 seeded episodes, untimed."""
+    """A learning curve: every ``every`` env steps, 10 seeded episodes, untimed.
 
-    def __init__(self, env_id: str, shared: Mapping[str, Any], every: int) -> None:
-        self.env_id, self.shared, self.every = env_id, shared, every
+    With ``state``, a JSON file, the curve is kept across processes: every point writes the
+    points so far and the training clock at each, and a curve made again on the same file
+    continues from them, keeping only the points up to the env steps its learner resumes at
+    (a checkpoint taken at the same steps as the last point kept). The training seconds then
+    add up over the runs, without the work a stopped run did after its last kept point.
+    """
+
+    def __init__(
+        self, env_id: str, shared: Mapping[str, Any], every: int, state: Path | None = None
+    ) -> None:
+        self.env_id, self.shared, self.every, self.state = env_id, shared, every, state
         self.points: list[tuple[int, float]] = []
+        self.clocks: list[float] = []
+        """Training seconds (evaluations out) at each point."""
         self.reached: dict[str, float] | None = None
-        self.eval_s, self.last = 0.0, 0
+        self.eval_s, self.last, self.before = 0.0, 0, 0.0
+        self._saved: dict[str, Any] | None = None
+        if state is not None and state.is_file():
+            self._saved = json.loads(state.read_text())
+        self.start = time.perf_counter()
+
+    def clock(self, now: float | None = None) -> float:
+        """Training seconds so far, evaluations taken out, over every run of the curve."""
+        now = time.perf_counter() if now is None else now
+        return self.before + now - self.start - self.eval_s
+
+    def _continue(self, env_steps: int) -> None:
+        """Take up the saved points up to ``env_steps`` (where the learner resumed)."""
+        saved, self._saved = self._saved, None
+        if not saved or env_steps == 0:
+            return
+        kept = [i for i, p in enumerate(saved["points"]) if p[0] <= env_steps]
+        self.points = [(int(saved["points"][i][0]), float(saved["points"][i][1])) for i in kept]
+        self.clocks = [float(saved["clocks"][i]) for i in kept]
+        if self.points:
+            self.last, self.before = self.points[-1][0], self.clocks[-1]
+        for (steps, score), clock in zip(self.points, self.clocks, strict=True):
+            if score >= THRESHOLD:
+                self.reached = {"env_steps": steps, "train_s": clock}
+                break
         self.start = time.perf_counter()
 
     def __call__(self, learner: Learner, _: Mapping[str, float]) -> None:
         """Score the learner's policy if ``every`` env steps have passed since the last point."""
+        if self._saved is not None:
+            self._continue(learner.env_steps)
         if learner.env_steps - self.last < self.every:
             return
         t = time.perf_counter()
         self.last = learner.env_steps
         score = normalized(mean_return(learner.policy, self.env_id, CHECK_EPISODES), self.shared)
         self.points.append((learner.env_steps, score))
+        self.clocks.append(self.clock(t))
         if self.reached is None and score >= THRESHOLD:
-            clock = t - self.start - self.eval_s
-            self.reached = {"env_steps": learner.env_steps, "train_s": clock}
+            self.reached = {"env_steps": learner.env_steps, "train_s": self.clocks[-1]}
         self.eval_s += time.perf_counter() - t
+        if self.state is not None:
+            from apprentice._fs import write_atomic
+
+            body = {"points": self.points, "clocks": self.clocks}
+            write_atomic(self.state, json.dumps(body) + "\n")
 
 
 # -- imitation --------------------------------------------------------------------------------
@@ -406,6 +448,18 @@ def _prepare_imitation(
     return shared
 
 
+def _cell_folder(cell: Cell) -> Path | None:
+    """The cell's folder for checkpoints a rerun continues from (None: none can be made)."""
+    if cell.folder is None:
+        return None
+    folder = Path(cell.folder)
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError:  # a worker on another machine, where the run folder's path is not writable
+        return None
+    return folder
+
+
 def _run_imitation(suite: Suite, cell: Cell, shared: Any) -> dict[str, Any]:
     """Train the cell's learner as ``apprentice train`` does; score it."""
     lib = str(cell.params.get("lib", "apprentice"))
@@ -431,7 +485,14 @@ def _run_imitation(suite: Suite, cell: Cell, shared: Any) -> dict[str, Any]:
         action_space=meta.action_space,
         preset=given.get("preset"),
     )
-    curve = Curve(task, shared, int(given["check_every"])) if "check_every" in given else None
+    curve, folder = None, None
+    if "check_every" in given:
+        every = int(given["check_every"])
+        folder = _cell_folder(cell) if algorithm.resumable else None
+        if folder is not None and hasattr(config, "checkpoint_every"):
+            # checkpoints where the curve's points are, so a resumed cell keeps its clock
+            config = replace(config, checkpoint_every=every)
+        curve = Curve(task, shared, every, None if folder is None else folder / "curve.json")
     expert = _load_files(shared["files"]) if shared.get("files") else None
     if expert is None:
         from apprentice.experts import resolve_expert
@@ -451,10 +512,11 @@ def _run_imitation(suite: Suite, cell: Cell, shared: Any) -> dict[str, Any]:
             steps=given.get("steps") or algorithm.learner_steps,
             progress=False,
             callback=curve,
+            folder=folder,
         ),
     )
-    if curve is not None:
-        train_s -= curve.eval_s
+    if curve is not None:  # evaluations out; the runs before a resumed one's in
+        train_s += curve.before - curve.eval_s
     figures = measure(trained.policy, task, suite.references)
     out: dict[str, Any] = {
         **figures,

@@ -11,6 +11,9 @@ A run folder (``--out``) holds:
   file;
 - ``shared/``: what the cells of a task share (the expert's policy files, the random and
   expert returns), so a rerun trains no expert twice;
+- ``cells/KEY/``: a running cell's checkpoints (cells whose learner saves them: the
+  off-policy imitation learners), removed when its record is written; a cell stopped with the
+  run (a session's end, a killed machine) continues from them when the suite runs again;
 - ``.lock``: held while a run writes, so two runs never write one folder.
 
 A rerun skips every cell whose latest record is ``ok``; failed cells run again.
@@ -22,6 +25,7 @@ import base64
 import fcntl
 import json
 import os
+import shutil
 from collections.abc import Iterator, Mapping
 from contextlib import contextmanager
 from pathlib import Path
@@ -99,6 +103,15 @@ class Store:
     def _shared_path(self, group: str) -> Path:
         slug = "".join(c if c.isalnum() or c in "-_." else "_" for c in group)
         return self.folder / "shared" / f"{slug}.json"
+
+    # -- cells' checkpoints -----------------------------------------------------------------
+    def cell_folder(self, key: str) -> Path:
+        """Where the cell ``key`` keeps checkpoints while it runs (``cells/KEY``; not made)."""
+        return self.folder / "cells" / key
+
+    def drop_cell_folder(self, key: str) -> None:
+        """Remove a recorded cell's checkpoints: a rerun of the suite skips the cell."""
+        shutil.rmtree(self.cell_folder(key), ignore_errors=True)
 
     # -- the suite ------------------------------------------------------------------------
     def suite(self) -> dict[str, Any] | None:

@@ -116,6 +116,9 @@ class Cell:
     """The grid point: ``task``, ``learner``, ``demos``, ``seed``, ... and ``lib``."""
     settings: Mapping[str, Any] = field(default_factory=dict)
     """The kind's settings of this cell (from the suite's ``[settings]``)."""
+    folder: str | None = field(default=None, compare=False)
+    """Where the cell may keep checkpoints for a rerun to continue from (the run sets it; not
+    part of the cell's :attr:`key`)."""
 
     @property
     def key(self) -> str:
