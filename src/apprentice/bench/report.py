@@ -307,7 +307,7 @@ def _reached(report: Report, suite: Mapping[str, Any], done: Sequence[Mapping[st
     """Where cells kept learning curves: when each first reached the threshold."""
     from apprentice.bench.kinds import THRESHOLD
 
-    curved = [r for r in done if r["result"].get("curve")]
+    curved = [r for r in done if r["result"].get("curve") or r["result"].get("reached")]
     if not curved:
         return
     learners = list(suite.get("grid", {}).get("learner", ()))

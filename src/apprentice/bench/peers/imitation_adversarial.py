@@ -140,18 +140,19 @@ def main() -> None:
             reward_net=net, n_disc_updates_per_round=updates, **common
         )
         span = args.expert_return - args.random_return
-        train_s, reached, done = 0.0, None, 0
+        train_s, reached, done, curve = 0.0, None, 0, []
         while done < args.steps:
             start = time.perf_counter()
             trainer.train(args.eval_every)  # whole rounds: it refuses fewer steps than one
             train_s += time.perf_counter() - start
             done = learner.num_timesteps
             ret, _ = evaluate(policy_act(learner.policy), args.env, args.check_episodes)
-            if reached is None and (ret - args.random_return) / span >= args.threshold:
+            curve.append((int(done), (ret - args.random_return) / span))
+            if reached is None and curve[-1][1] >= args.threshold:
                 reached = {"env_steps": done, "train_s": train_s}
             print(f"imitation {args.algo} {args.env} steps={done} return={ret:.1f}", flush=True)
         final, std = evaluate(policy_act(learner.policy), args.env, args.eval_episodes)
-    write_record(args, args.algo, final, std, int(done), train_s, reached)
+    write_record(args, args.algo, final, std, int(done), train_s, reached, curve)
 
 
 def write_record(
@@ -162,6 +163,7 @@ def write_record(
     env_steps: int,
     train_s: float,
     reached: dict | None,
+    curve: list[tuple[int, float]],
 ) -> None:
     """The run's JSON record in ``--out``."""
     record = {
@@ -175,6 +177,7 @@ def write_record(
         "env_steps": env_steps,
         "train_s": train_s,
         "reached": reached,
+        "curve": curve,
         "env_run": peer_env(args.env)[0],
         "settings": args.settings,
     }
@@ -197,7 +200,7 @@ def run_sqil(args: argparse.Namespace, demos: list, venv: object) -> None:
         rl_kwargs={"seed": args.seed},
     )
     span = args.expert_return - args.random_return
-    state = {"reached": None, "eval_s": 0.0, "next": args.eval_every}
+    state = {"reached": None, "eval_s": 0.0, "next": args.eval_every, "curve": []}
     start = time.perf_counter()
 
     class Check(BaseCallback):
@@ -206,7 +209,8 @@ def run_sqil(args: argparse.Namespace, demos: list, venv: object) -> None:
                 t = time.perf_counter()
                 state["next"] += args.eval_every
                 ret, _ = evaluate(policy_act(trainer.policy), args.env, args.check_episodes)
-                if state["reached"] is None and (ret - args.random_return) / span >= args.threshold:
+                state["curve"].append((self.num_timesteps, (ret - args.random_return) / span))
+                if state["reached"] is None and state["curve"][-1][1] >= args.threshold:
                     clock = t - start - state["eval_s"]
                     state["reached"] = {"env_steps": self.num_timesteps, "train_s": clock}
                 print(f"imitation sqil {args.env} steps={self.num_timesteps} return={ret:.1f}")
@@ -217,7 +221,7 @@ def run_sqil(args: argparse.Namespace, demos: list, venv: object) -> None:
     train_s = time.perf_counter() - start - state["eval_s"]
     done, reached = trainer.rl_algo.num_timesteps, state["reached"]
     final, std = evaluate(policy_act(trainer.policy), args.env, args.eval_episodes)
-    write_record(args, "sqil", final, std, int(done), train_s, reached)
+    write_record(args, "sqil", final, std, int(done), train_s, reached, state["curve"])
 
 
 if __name__ == "__main__":
