@@ -488,9 +488,10 @@ def _run_imitation(suite: Suite, cell: Cell, shared: Any) -> dict[str, Any]:
     curve, folder = None, None
     if "check_every" in given:
         every = int(given["check_every"])
-        folder = _cell_folder(cell) if algorithm.resumable else None
-        if folder is not None and hasattr(config, "checkpoint_every"):
-            # checkpoints where the curve's points are, so a resumed cell keeps its clock
+        # a learner that checkpoints every N env steps: at the curve's points, so a resumed
+        # cell keeps its curve and its clock
+        if algorithm.resumable and hasattr(config, "checkpoint_every"):
+            folder = _cell_folder(cell)
             config = replace(config, checkpoint_every=every)
         curve = Curve(task, shared, every, None if folder is None else folder / "curve.json")
     expert = _load_files(shared["files"]) if shared.get("files") else None
