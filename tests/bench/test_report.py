@@ -59,6 +59,8 @@ def test_report_writes_markdown_and_a_self_contained_page(tmp_path: Path) -> Non
     assert "20 cells finished, 1 failed" in md and "out of luck" in md
     assert "IQM of normalized [95% CI]" in md and "P(X > Y)" in md
     assert "bc (imitation)" in md  # the peer's column and method
+    rerun = re.search(r"Rerun or extend it with `apprentice bench (\w+) ", md)
+    assert rerun is not None and rerun.group(1) == "run"  # a command that exists
     assert "GAIL paper, Figure 1" in md  # the published figure beside ours
     for png in ("score_vs_demos.png", "curves.png", "profiles.png"):
         assert f"]({png})" in md

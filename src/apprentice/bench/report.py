@@ -167,7 +167,7 @@ def build(suite: Mapping[str, Any], records: Sequence[Mapping[str, Any]]) -> Rep
         f"finished, {len(failed)} failed; {cell_s / 3600:.2f} cell-hours on "
         f"{', '.join(hosts) or 'no host yet'}. Versions: "
         + ", ".join(f"{k} {v}" for k, v in sorted(versions.items()))
-        + f". Rerun or extend it with `apprentice bench {suite['name']} --out DIR`; "
+        + f". Rerun or extend it with `apprentice bench run {suite['name']} --out DIR`; "
         "this report with `apprentice bench report DIR`."
     )
     if not done:
