@@ -74,3 +74,64 @@ def test_a_stopped_offpolicy_cell_continues_from_its_checkpoint(
     assert [p[0] for p in result["curve"]] == [512, 1024, 1536]
     assert result["env_steps"] == 1536
     assert result["train_s"] > saved["clocks"][1] > saved["clocks"][0] > 0
+
+
+EXPERTS = """
+name = "expert-peer-test"
+title = "TD3 on Pendulum, apprentice's and stable-baselines3's"
+kind = "expert"
+
+[grid]
+task = ["Pendulum-v1"]
+learner = ["td3"]
+seed = [0]
+
+[settings.td3]
+steps = 1000
+time = "5m"
+target_fraction = 100.0
+eval_every = 500
+
+[references]
+eval_episodes = 2
+expert_score = -150.0
+
+[[peers]]
+lib = "stable-baselines3"
+learners = ["td3"]
+"""
+
+
+def test_a_stable_baselines3_expert_cell_keeps_the_same_budget(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import sys
+
+    path = tmp_path / "suite.toml"
+    path.write_text(EXPERTS)
+    suite = load_suite(path)
+    cell = next(
+        c for c in suite.cells(peers=["stable-baselines3"]) if c.params["lib"] != "apprentice"
+    )
+    kind = kinds.get("expert")
+    shared = kind.prepare(suite, cell, None)
+    with pytest.raises(Exception, match="--peer stable-baselines3="):
+        kind.run(suite, cell, shared)  # no Python given for it
+    monkeypatch.setenv(kinds.PEER_PYTHON.format(lib="STABLE_BASELINES3"), sys.executable)
+    result = kind.run(suite, cell, shared)
+    # the target (100 x -150, far below any return) is met at the first evaluation
+    assert result["stopped"] == "target" and result["env_steps"] == 500
+    assert [e["env_steps"] for e in result["target_evaluations"]] == [500]
+    assert result["normalized"] == pytest.approx(
+        (result["return"] - shared["random"]) / (shared["expert"] - shared["random"])
+    )
+    assert result["peer_version"] and result["train_s"] > 0
+
+
+def test_an_expert_suite_refuses_a_peer_it_cannot_run(tmp_path: Path) -> None:
+    from apprentice.errors import UserError
+
+    path = tmp_path / "suite.toml"
+    path.write_text(EXPERTS.replace('learners = ["td3"]', 'learners = ["td3=ppo"]'))
+    with pytest.raises(UserError, match="has no 'ppo' here; it runs td3, sac, crossq"):
+        load_suite(path)

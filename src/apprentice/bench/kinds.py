@@ -679,6 +679,91 @@ def _check_expert(suite: Suite, where: str) -> None:
             _expert_budget(suite.settings_for(name))
         except UserError as exc:
             raise UserError(f"{where}: [settings.{name}]: {exc}") from exc
+    refs = suite.references
+    if suite.peers and (
+        str(refs.get("metrics", "returns")) != "returns" or "eval_env_kwargs" in refs
+    ):
+        raise UserError(
+            f"{where}: [[peers]] a peer's expert cells measure returns on the task as made, only "
+            "(no metrics or eval_env_kwargs in [references])"
+        )
+    for peer in suite.peers:
+        runs = EXPERT_PEERS.get(peer.lib)
+        if runs is None:
+            raise UserError(
+                f"{where}: [[peers]] lib {peer.lib!r}: expert cells run {', '.join(EXPERT_PEERS)}"
+            )
+        for entry in peer.learners:
+            theirs = entry.partition("=")[2] or entry.partition("=")[0]
+            if theirs not in runs:
+                raise UserError(
+                    f"{where}: [[peers]] {peer.lib} has no {theirs!r} here; it runs "
+                    f"{', '.join(runs)}"
+                )
+
+
+EXPERT_PEERS: dict[str, tuple[str, ...]] = {"stable-baselines3": ("td3", "sac", "crossq")}
+"""Peer libraries of expert cells and the learners their script runs (``sb3_expert.py``:
+stable-baselines3's TD3 and SAC, sb3-contrib's CrossQ, with rl-zoo's settings)."""
+
+
+def _run_expert_peer(suite: Suite, cell: Cell, shared: Any) -> dict[str, Any]:
+    """A peer library's expert cell: its script in its Python, the same budget and scoring."""
+    from importlib import resources
+
+    lib = str(cell.params["lib"])
+    python = peer_python(lib)
+    if python is None or not Path(python).is_file():
+        raise UserError(
+            f"{lib} cells need its Python: give --peer {lib}=PATH/TO/bin/python (apprentice's "
+            "[bench] extra installs stable-baselines3 and sb3-contrib, so its own Python will do)"
+        )
+    budget = _expert_budget(cell.settings, shared.get("expert"))
+    task = str(cell.params["task"])
+    episodes = int(suite.references.get("eval_episodes", EVAL_EPISODES))
+    script = resources.files("apprentice.bench").joinpath("peers", "sb3_expert.py")
+    with tempfile.TemporaryDirectory(prefix="apprentice-bench-peer-") as tmp:
+        out = Path(tmp) / "peer.json"
+        args = [
+            *("--env", task, "--algo", str(cell.params["learner"])),
+            *("--seed", str(cell.params["seed"]), "--eval-every", str(budget.eval_every)),
+            *("--check-episodes", str(budget.eval_episodes), "--eval-episodes", str(episodes)),
+            *("--eval-seed", str(suite.references.get("eval_seed", EVAL_SEED)), "--out", str(out)),
+        ]
+        if cell.settings.get("steps") is not None:
+            args += ["--steps", str(cell.settings["steps"])]
+        if budget.time_s is not None:
+            args += ["--time-s", str(budget.time_s)]
+        if budget.target is not None:
+            args += ["--target", str(budget.target)]
+        done = subprocess.run(
+            [python, str(script), *args], capture_output=True, text=True, check=False
+        )
+        if done.returncode != 0:
+            tail = (done.stderr or done.stdout).strip().splitlines()[-1:] or ["no output"]
+            raise RuntimeError(
+                f"{lib} {cell.params['learner']} exited with {done.returncode}: {tail[0]}"
+            )
+        record = json.loads(out.read_text())
+    out_record: dict[str, Any] = {
+        "return": float(record["return"]),
+        "headline": float(record["return"]),
+        "algo": record["algo"],
+        "env_steps": int(record["env_steps"]),
+        "train_s": float(record["train_s"]),
+        "steps_per_second": record.get("steps_per_second"),
+        "stopped": record["stopped"],
+        "random": shared["random"],
+        "expert": shared["expert"],
+        "peer_version": record.get("version", ""),
+        "peer_settings": record.get("settings", ""),
+    }
+    if record.get("target") is not None:
+        out_record["target"] = record["target"]
+        out_record["target_evaluations"] = record["target_evaluations"]
+    if shared.get("expert") is not None:
+        out_record["normalized"] = normalized(out_record["return"], shared)
+    return out_record
 
 
 def _expert_budget(given: Mapping[str, Any], reference: float | None = None) -> Any:
@@ -725,6 +810,8 @@ def _run_expert(suite: Suite, cell: Cell, shared: Any) -> dict[str, Any]:
     from apprentice.nn import load_policy
     from apprentice.runs.expert import ExpertArgs, train_expert
 
+    if str(cell.params.get("lib", "apprentice")) != "apprentice":
+        return _run_expert_peer(suite, cell, shared)
     task, learner = str(cell.params["task"]), cell.params.get("learner", "auto")
     with tempfile.TemporaryDirectory(prefix="apprentice-bench-expert-") as tmp:
         result = train_expert(
