@@ -60,7 +60,7 @@ def test_report_writes_markdown_and_a_self_contained_page(tmp_path: Path) -> Non
     assert "IQM of normalized [95% CI]" in md and "P(X > Y)" in md
     assert "bc (imitation)" in md  # the peer's column and method
     rerun = re.search(r"Rerun or extend it with `apprentice bench (\w+) ", md)
-    assert rerun is not None and rerun.group(1) == "run"  # a command that exists
+    assert rerun is not None and rerun.group(1) == "run"  # the subcommand --help lists
     assert "GAIL paper, Figure 1" in md  # the published figure beside ours
     for png in ("score_vs_demos.png", "curves.png", "profiles.png"):
         assert f"]({png})" in md
