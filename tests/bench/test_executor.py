@@ -100,8 +100,10 @@ def test_a_killed_run_resumes_and_failed_cells_are_recorded(tmp_path: Path) -> N
     failed = {r["key"]: r for r in records if r["status"] == "failed"}
     assert len(failed) == 6
     assert all("fails on purpose" in r["error"] for r in failed.values())
+    cores = len(os.sched_getaffinity(0))
     for r in ok:
         assert r["wall_s"] >= 0.25 and r["versions"]["apprentice"] and r["host"]
+        assert r["threads"] == cores  # --workers 1: a cell's learner may take every core
     summary = done.stdout.strip().splitlines()[-1]
     assert "(6 failed)" in summary and "already in" in summary
 

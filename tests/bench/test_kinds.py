@@ -135,3 +135,15 @@ def test_an_expert_suite_refuses_a_peer_it_cannot_run(tmp_path: Path) -> None:
     path.write_text(EXPERTS.replace('learners = ["td3"]', 'learners = ["td3=ppo"]'))
     with pytest.raises(UserError, match="has no 'ppo' here; it runs td3, sac, crossq"):
         load_suite(path)
+
+
+def test_a_cell_takes_its_share_of_the_cores() -> None:
+    import os
+
+    from apprentice.bench.executor import cell_threads
+
+    cores = len(os.sched_getaffinity(0))
+    assert cell_threads(None, 1) == cores
+    assert cell_threads(None, cores) == 1
+    assert cell_threads(None, None) == 1  # one worker per core
+    assert cell_threads("127.0.0.1:6379", 1) == 1  # a cluster's cell has its one CPU

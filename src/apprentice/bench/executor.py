@@ -2,9 +2,10 @@
 
 Without an address, a local Ray is started on this machine's cores (one worker per core unless
 ``workers`` says otherwise) and stopped at the end; with one, the cells run on that cluster.
-Each cell is one Ray task of ``kind.cpus`` CPUs (one torch thread); the cells of a task wait
-for that task's ``prepare`` (its expert, demonstrations and references), which runs once and
-is kept in the run folder. The driver writes each cell's record as it ends (workers on other
+Each cell is one Ray task of ``kind.cpus`` CPUs (learners that train faster on several torch
+threads, SAC, TD3 and CrossQ, take the cell's share of the cores: :func:`cell_threads`, named
+in its record); the cells of a task wait for that task's ``prepare`` (its expert,
+demonstrations and references), which runs once and is kept in the run folder. The driver writes each cell's record as it ends (workers on other
 machines need no shared disk). A cell that raises, or whose worker or node dies, is retried
 ``suite.retries`` times by Ray, then recorded as failed; the suite goes on.
 """
@@ -33,7 +34,10 @@ LOOPBACK = "RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER"
 """Ray's setting that keeps a one-machine Ray on 127.0.0.1 (read when ray is first imported):
 Ray otherwise binds its ports on the machine's network address, for nodes that never come."""
 _ENV = {"OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1", "APPRENTICE_QUIET": "1"}
-"""What every worker runs with: one thread per cell, no progress bars."""
+"""What every worker runs with: one thread per cell outside training, no progress bars."""
+THREADS = "APPRENTICE_THREADS"
+"""The cap on a learner's torch threads (:func:`apprentice.rl.learner.auto_threads`): what
+:func:`cell_threads` gives each cell; a record names it (``threads``)."""
 
 
 @dataclass(frozen=True)
@@ -90,11 +94,15 @@ def _cell_task(suite: Suite, cell: Cell, shared: Any) -> dict[str, Any]:
         "host": _host(),
         "node": ray.get_runtime_context().get_node_id(),
         "versions": versions(),
+        "threads": int(os.environ.get(THREADS, "1")),
     }
 
 
 def _one_thread() -> None:
-    """One torch thread per cell (workers also run with OMP_NUM_THREADS=1, read at import)."""
+    """One torch thread outside training; a learner takes up to :data:`THREADS` as it trains.
+
+    Workers also run with OMP_NUM_THREADS=1, read at import.
+    """
     torch = sys.modules.get("torch")
     if torch is not None:
         torch.set_num_threads(1)
@@ -141,7 +149,7 @@ def run_suite(
             raise UserError(
                 "apprentice bench runs cells on Ray: pip install 'apprentice[ray]'"
             ) from None
-        env = dict(_ENV)
+        env = {**_ENV, THREADS: str(cell_threads(address, workers))}
         for lib, python in (peers or {}).items():
             env[kinds.PEER_PYTHON.format(lib=lib.upper().replace("-", "_"))] = python
         os.environ.update({k: v for k, v in env.items() if k.startswith("APPRENTICE_PEER")})
@@ -153,6 +161,18 @@ def run_suite(
     return Outcome(
         len(cells), len(cells) - len(todo), len(todo), failed, time.perf_counter() - start
     )
+
+
+def cell_threads(address: str | None, workers: int | None) -> int:
+    """Torch threads a cell's learner may take: its share of the cores, one on a cluster.
+
+    On a Ray of our own, ``--workers 1`` gives a cell every core; on a cluster a cell has its
+    one CPU.
+    """
+    if address:
+        return 1
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    return max(1, (cores or 1) // max(1, workers or cores or 1))
 
 
 def start_ray(ray: Any, address: str | None, workers: int | None, env: Mapping[str, str]) -> None:

@@ -244,7 +244,7 @@ def _scores(
     report.heading("Every cell")
     report.text(
         f"Mean {metric} over seeds ± its standard deviation, the number of seeds in brackets; "
-        "training seconds are the mean per cell, one CPU and one torch thread each."
+        f"training seconds are the mean per cell, {_threads(done)}."
     )
     report.table(header, table)
 
@@ -297,10 +297,27 @@ def _pivot(
     report.heading("Every cell")
     report.text(
         f"Mean {metric} over seeds ± its standard deviation (the number of seeds in brackets), "
-        "per number of demonstrations; training seconds are the mean per cell, one CPU and one "
-        "torch thread each."
+        f"per number of demonstrations; training seconds are the mean per cell, {_threads(done)}."
     )
     report.table(header, table)
+
+
+def _threads(done: Sequence[Mapping[str, Any]]) -> str:
+    """How many torch threads the cells' learners could take, as their records say."""
+    wide = "convolutional networks, and SAC, TD3 and CrossQ networks 128 wide; others one"
+    given = sorted({int(r["threads"]) for r in done if "threads" in r})
+    unknown = sum("threads" not in r for r in done)
+    if given == [1] and not unknown:
+        return "one CPU and one torch thread each"
+    parts = [f"up to {n} torch thread{'s' if n > 1 else ''}" for n in given]
+    if given and given != [1]:
+        parts[-1] += f" ({wide})"
+    if unknown:
+        parts.append(
+            f"{unknown} record{'s' if unknown > 1 else ''} from before threads were recorded "
+            f"(every core of the machine then for {wide})"
+        )
+    return "; ".join(parts)
 
 
 def _reached(report: Report, suite: Mapping[str, Any], done: Sequence[Mapping[str, Any]]) -> None:

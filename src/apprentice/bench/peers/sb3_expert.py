@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import time
 from pathlib import Path
 from typing import Any
@@ -116,7 +117,9 @@ def main() -> None:
     p.add_argument("--eval-seed", type=int, default=EVAL_SEED)
     p.add_argument("--out", type=Path, required=True)
     args = p.parse_args()
-    torch.set_num_threads(1)
+    # the threads apprentice's learner of the same cell may take (APPRENTICE_THREADS, which the
+    # bench's workers set to their share of the cores)
+    torch.set_num_threads(int(os.environ.get("APPRENTICE_THREADS", "1")))
 
     env = gym.make(args.env)
     given = settings(args.algo, args.env)
@@ -161,6 +164,7 @@ def main() -> None:
         "target": args.target,
         "target_evaluations": state["evaluations"],
         "settings": json.dumps(given, sort_keys=True) if given else "its defaults",
+        "threads": torch.get_num_threads(),
     }
     args.out.write_text(json.dumps(record, indent=2) + "\n")
 
