@@ -75,6 +75,10 @@ def test_a_stopped_offpolicy_cell_continues_from_its_checkpoint(
     assert result["env_steps"] == 1536
     assert result["train_s"] > saved["clocks"][1] > saved["clocks"][0] > 0
 
+    calls.clear()  # finished, but its record never written: the rerun trains nothing again
+    again = kind.run(suite, cell, shared)
+    assert not calls and again["curve"] == result["curve"] and again["env_steps"] == 1536
+
 
 EXPERTS = """
 name = "expert-peer-test"

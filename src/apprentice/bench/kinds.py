@@ -262,6 +262,15 @@ class Curve:
                 break
         self.start = time.perf_counter()
 
+    def settle(self, env_steps: int) -> None:
+        """Take up saved points that no callback read: the run resumed at its own end.
+
+        That is a run whose last checkpoint was its end: it finished, and its record was not
+        written.
+        """
+        if self._saved is not None:
+            self._continue(env_steps)
+
     def __call__(self, learner: Learner, _: Mapping[str, float]) -> None:
         """Score the learner's policy if ``every`` env steps have passed since the last point."""
         if self._saved is not None:
@@ -517,6 +526,7 @@ def _run_imitation(suite: Suite, cell: Cell, shared: Any) -> dict[str, Any]:
         ),
     )
     if curve is not None:  # evaluations out; the runs before a resumed one's in
+        curve.settle(trained.env_steps)
         train_s += curve.before - curve.eval_s
     figures = measure(trained.policy, task, suite.references)
     out: dict[str, Any] = {
