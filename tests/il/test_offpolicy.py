@@ -12,7 +12,7 @@ from apprentice.errors import UserError
 from apprentice.eval import evaluate
 from apprentice.experts import scripted_expert
 from apprentice.il import DAC, SQIL, DACConfig, IQLearn, IQLearnConfig, SQILConfig, iq_loss
-from apprentice.il.offpolicy import soft_value
+from apprentice.il.offpolicy import absorbing_value, soft_value
 from apprentice.nn import RandomPolicy, load_policy
 from apprentice.rewards import load_reward
 from apprentice.rl import DQN, SAC, TD3, DQNConfig, SACConfig
@@ -52,10 +52,68 @@ def test_iq_loss_matches_a_hand_computation() -> None:
     r = [1.0 - 0.9, 2.0, 0.5 - 1.8, -1.0 - 0.9]
     want = -(r[0] + r[1]) / 2 + np.mean([1.5 - 0.9, 2.5, 1.0 - 1.8, -0.9])
     want += np.mean(np.square(r)) / (4 * chi2)
-    loss, parts = iq_loss(q, v, next_v, terminated, expert, gamma, chi2)
+    loss, parts = iq_loss(q, v, next_v, terminated, expert, gamma, chi2, "value")
     assert float(loss) == pytest.approx(want, rel=1e-6)
     assert parts["iq_expert_reward"] == pytest.approx((r[0] + r[1]) / 2, rel=1e-6)
     assert y[1] == 0.0  # the terminal row does not bootstrap
+    # "v0": the value term is (1 - gamma) times the demonstrated states' mean value
+    want_v0 = -(r[0] + r[1]) / 2 + (1 - gamma) * (1.5 + 2.5) / 2
+    want_v0 += np.mean(np.square(r)) / (4 * chi2)
+    loss, _ = iq_loss(q, v, next_v, terminated, expert, gamma, chi2, "v0")
+    assert float(loss) == pytest.approx(want_v0, rel=1e-6)
+
+
+@pytest.mark.parametrize("form", ["value", "v0"])
+@pytest.mark.parametrize("ends", [(False, True, False, True), (False, False, False, True)])
+def test_iq_loss_with_absorbing_states_takes_the_minimising_value(
+    form: str, ends: tuple[bool, ...]
+) -> None:
+    """Terminated rows bootstrap from V_abs, each followed by an absorbing row (weight
+    1 / (1 - gamma)); V_abs is the loss's minimiser, found here as a parabola's vertex."""
+    q = np.array([1.0, 2.0, 0.5, -1.0])
+    v = np.array([1.5, 2.5, 1.0, 0.0])
+    next_v = np.array([1.0, 0.0, 2.0, 1.0])
+    terminated = np.array(ends)
+    expert = np.array([True, True, False, False])
+    gamma, chi2 = 0.9, 0.5
+
+    def by_hand(v_abs: float) -> float:
+        k = int(terminated.sum())  # one absorbing row after each terminated row
+        qq = np.concatenate([q, [v_abs] * k])
+        vv = np.concatenate([v, [v_abs] * k])
+        yy = np.concatenate(
+            [np.where(terminated, gamma * v_abs, gamma * next_v), [gamma * v_abs] * k]
+        )
+        ee = np.concatenate([expert, expert[terminated]])
+        ww = np.concatenate([np.ones(4), [10.0] * k])
+        r = qq - yy
+        expert_term = -(ww * r)[ee].sum() / ww[ee].sum()
+        if form == "v0":
+            value_term = (1 - gamma) * (ww * vv)[ee].sum() / ww[ee].sum()
+        else:
+            value_term = (ww * (vv - yy)).sum() / ww.sum()
+        return expert_term + value_term + (ww * r**2).sum() / ww.sum() / (4 * chi2)
+
+    points = np.array([-3.0, 0.0, 3.0])
+    a, b, _ = np.polyfit(points, [by_hand(x) for x in points], 2)
+    vertex = -b / (2 * a)
+    t = {k: torch.tensor(x) for k, x in dict(q=q, v=v, next_v=next_v).items()}
+    t["q"].requires_grad_(True)
+    got = absorbing_value(t["q"], torch.tensor(terminated), torch.tensor(expert), gamma, chi2, form)
+    assert float(got) == pytest.approx(vertex, rel=1e-6)
+    assert not got.requires_grad
+    loss, _ = iq_loss(
+        t["q"],
+        t["v"],
+        t["next_v"],
+        torch.tensor(terminated),
+        torch.tensor(expert),
+        gamma,
+        chi2,
+        form,
+        absorbing=True,
+    )
+    assert float(loss.detach()) == pytest.approx(by_hand(vertex), rel=1e-6)
 
 
 def test_soft_value_is_temperature_times_logsumexp() -> None:
@@ -102,17 +160,20 @@ def test_sqil_trains_dqn_on_one_and_zero_labels() -> None:
     assert all(mb["expert"].mean() == 0.5 for mb in seen)
 
 
-def test_dac_rewards_are_the_current_logit_minus_the_absorbing_states() -> None:
+@pytest.mark.parametrize("form", ["positive", "logit"])
+def test_dac_rewards_are_the_current_logits_minus_the_absorbing_states(form: str) -> None:
     demos = _demos()
-    run = DAC(demos, DACConfig(disc_ratio=1.0), learner=_dqn())
+    run = DAC(demos, DACConfig(disc_ratio=1.0, reward=form), learner=_dqn())
     run.setup("CartPole-v1")
     batch = run.learner.collect(run.score)
     adv = run.adversary
     with torch.no_grad():
         z = adv.discriminator(batch.obs, batch.actions)
+    # -log(1 - sigmoid(z)) = softplus(z); log D - log(1 - D) = z
+    by_hand = torch.nn.functional.softplus if form == "positive" else (lambda x: x)
     np.testing.assert_allclose(
         run.score(batch.obs, batch.actions, batch.next_obs, batch.terminated),
-        (z - adv.z_abs.detach()).numpy(),
+        (by_hand(z) - by_hand(adv.z_abs.detach())).numpy(),
         rtol=1e-5,
     )
     before = run.score(batch.obs, batch.actions, batch.next_obs, batch.terminated)
@@ -133,6 +194,7 @@ def test_dac_rewards_are_the_current_logit_minus_the_absorbing_states() -> None:
     ("make", "words"),
     [
         (lambda: IQLearnConfig(generator="td3"), "IQLearnConfig.generator"),
+        (lambda: IQLearnConfig(value_loss="v1"), "IQLearnConfig.value_loss"),
         (lambda: SQILConfig(demo_fraction=1.5), "demo_fraction"),
         (lambda: DACConfig(reward="wgan"), "DACConfig.reward"),
         (lambda: IQLearnConfig(chi2=0), "chi2"),

@@ -14,7 +14,9 @@ learner's own replay) and change what the learner fits:
   (``T logsumexp(Q / T)`` over Discrete actions with temperature ``T``; ``E_a~pi[min_i Q_i(s, a)
   - alpha log pi(a|s)]`` with SAC's actor for Box actions). The exported reward is a network
   fitted to that ``r`` on demonstrated and replayed transitions, so it loads and runs without
-  the learner (``apprentice expert train ENV --reward OUT/reward``).
+  the learner (``apprentice expert train ENV --reward OUT/reward``). An episode's end leads to
+  DAC's absorbing state (``absorbing``), whose value the objective sets: valued at 0, an end
+  the expert never reaches would be the best thing the learner could do.
 
 Learners: ``generator=auto`` takes DQN for Discrete actions and SAC for Box ones (their
 defaults); SQIL also runs on TD3. IQ-Learn's Discrete learner acts epsilon-greedily as DQN does
@@ -293,6 +295,10 @@ class OffPolicyImitation:
         return run
 
 
+VALUE_LOSSES = ("value", "v0")
+"""How IQ-Learn's value term is estimated (see :func:`iq_loss`)."""
+
+
 def iq_loss(
     q: torch.Tensor,
     v: torch.Tensor,
@@ -301,27 +307,90 @@ def iq_loss(
     expert: torch.Tensor,
     gamma: float,
     chi2: float,
+    value_loss: str = "value",
+    absorbing: bool = False,
 ) -> tuple[torch.Tensor, dict[str, float]]:
     """IQ-Learn's inverse soft-Q objective with the chi-square regulariser, and its parts.
 
-    With ``y = gamma (1 - terminated) V(s')`` and the implied reward ``r = Q(s, a) - y``::
+    With ``y = gamma V(s')`` (0 after a terminated transition) and the implied reward
+    ``r = Q(s, a) - y``::
 
-        L = -mean_expert r + mean_all (V(s) - y) + 1 / (4 chi2) * mean_all r^2
+        L = -mean_expert r + value term + 1 / (4 chi2) * mean_all r^2
 
-    (Garg et al. 2021, eq. 10 with the "value" form of the second term, over demonstrated and
-    replayed rows alike, and the chi-square divergence's regulariser on both.)
+    (Garg et al. 2021, eq. 10, the chi-square divergence's regulariser on demonstrated and
+    replayed rows alike). The value term, ``(1 - gamma) E[V(s0)]`` in the paper, is estimated as
+    its code does: ``value_loss="value"``, ``mean_all (V(s) - y)`` over every row (the telescoped
+    sum along the rows' trajectories); ``"v0"``, ``(1 - gamma) mean_expert V(s)``, the
+    demonstrated states taken as the starts of the rest of their episodes.
+
+    With ``absorbing``, a terminated transition leads to DAC's absorbing state instead of
+    nothing: ``y = gamma V_abs``, and each such row is followed by one of the absorbing state's
+    own, ``Q = V = V_abs``, weighted ``1 / (1 - gamma)`` (the discounted time spent there from
+    its first visit) and
+    demonstrated if its row is. ``V_abs`` is the value that minimises ``L`` on this minibatch
+    (``L`` is quadratic in it: :func:`absorbing_value`), held fixed for the gradient. Without
+    it, an episode's end is worth 0 whatever the expert does; with ``value_loss="value"`` the
+    learner's states are pushed below 0, so ending early pays (on Hopper-v5 from 4
+    demonstrations SAC learned to fall within 8-12 steps).
     """
-    y = gamma * (1.0 - terminated.to(q.dtype)) * next_v
+    term = terminated.to(torch.bool)
+    y = gamma * torch.where(term, torch.zeros_like(next_v), next_v)
+    weight = torch.ones_like(q)
+    if absorbing and bool(term.any()):
+        v_abs = absorbing_value(q, term, expert, gamma, chi2, value_loss)
+        y = torch.where(term, gamma * v_abs, y)
+        n = int(term.sum())
+        fill = v_abs.expand(n)
+        q = torch.cat([q, fill])
+        v = torch.cat([v, fill])
+        y = torch.cat([y, gamma * fill])
+        expert = torch.cat([expert, expert[term]])
+        weight = torch.cat([weight, q.new_full((n,), 1.0 / (1.0 - gamma))])
     reward = q - y
-    expert_term = -reward[expert].mean()
-    value_term = (v - y).mean()
-    regulariser = reward.pow(2).mean() / (4.0 * chi2)
+    expert_w = weight * expert
+    expert_term = -(expert_w * reward).sum() / expert_w.sum()
+    if value_loss == "v0":
+        value_term = (1.0 - gamma) * (expert_w * v).sum() / expert_w.sum()
+    else:
+        value_term = (weight * (v - y)).sum() / weight.sum()
+    regulariser = (weight * reward.pow(2)).sum() / weight.sum() / (4.0 * chi2)
     loss = expert_term + value_term + regulariser
     return loss, {
         "iq_expert_reward": float(-expert_term.detach()),
         "iq_value": float(value_term.detach()),
         "iq_chi2": float(regulariser.detach()),
     }
+
+
+def absorbing_value(
+    q: torch.Tensor,
+    terminated: torch.Tensor,
+    expert: torch.Tensor,
+    gamma: float,
+    chi2: float,
+    value_loss: str,
+) -> torch.Tensor:
+    """The absorbing state's ``V_abs`` that minimises :func:`iq_loss` on a minibatch (detached).
+
+    ``V_abs`` enters the loss through the ``k`` terminated rows (``k_e`` of them demonstrated),
+    their absorbing rows (weight ``w = 1 / (1 - gamma)``) and the weight totals ``N`` (all rows)
+    and ``N_e`` (demonstrated ones). Its linear coefficient is
+    ``c = (1 - gamma) (k / N - k_e / N_e)`` (``value``; ``v0``: ``-(1 - gamma) k_e / N_e`` from
+    the expert term, ``+ k_e / N_e`` from the value term), the regulariser adds
+    ``(sum_T (q_i - gamma V)^2 + (1 - gamma) k V^2) / (4 chi2 N)``, and setting the derivative
+    to 0 gives ``V_abs = (gamma sum_T q_i - 2 chi2 N c) / (k (gamma^2 - gamma + 1))``, a
+    minimum (the regulariser's curvature is positive). Needs ``k >= 1`` and ``gamma < 1``; a
+    statistic of the minibatch, so it varies from one to the next.
+    """
+    q, terminated, expert = q.detach(), terminated.to(torch.bool), expert.to(torch.bool)
+    k = terminated.sum().to(q.dtype)
+    k_e = (terminated & expert).sum().to(q.dtype)
+    w = 1.0 / (1.0 - gamma)
+    n_all = len(q) + w * k
+    n_e = expert.sum().to(q.dtype) + w * k_e
+    share_e = torch.where(n_e > 0, k_e / n_e.clamp(min=1e-12), q.new_zeros(()))
+    c = gamma * share_e if value_loss == "v0" else (1.0 - gamma) * (k / n_all - share_e)
+    return (gamma * q[terminated].sum() - 2.0 * chi2 * n_all * c) / (k * (gamma**2 - gamma + 1.0))
 
 
 def soft_value(q_all: torch.Tensor, temperature: float) -> torch.Tensor:
@@ -357,6 +426,15 @@ class IQLearnConfig(OffPolicyImitationConfig):
     chi2: float = 0.5
     """The chi-square regulariser's ``alpha``: the objective adds ``mean r^2 / (4 alpha)``."""
 
+    value_loss: str = "value"
+    """How the objective's value term is estimated (:func:`iq_loss`): ``value``, over
+    demonstrated and replayed rows, or ``v0``, over demonstrated states only (the IQ-Learn
+    code's Hopper setting; on the homing task of our tests it does not learn)."""
+
+    absorbing: bool = True
+    """A terminated transition leads to the absorbing state, whose value the objective sets
+    (:func:`iq_loss`), not to a value of 0."""
+
     temperature: float = 0.01
     """Soft-value temperature ``T`` over Discrete actions (SAC's own ``alpha`` for Box)."""
 
@@ -369,6 +447,11 @@ class IQLearnConfig(OffPolicyImitationConfig):
     def __post_init__(self) -> None:
         super().__post_init__()
         check_fields(self, positive=("chi2", "temperature"), nonnegative=("reward_steps",))
+        if self.value_loss not in VALUE_LOSSES:
+            raise UserError(
+                f"IQLearnConfig.value_loss: {self.value_loss!r} is not one of "
+                f"{', '.join(VALUE_LOSSES)}"
+            )
 
 
 class IQLearn(OffPolicyImitation):
@@ -381,6 +464,11 @@ class IQLearn(OffPolicyImitation):
     def install(self) -> None:
         """Demonstrations in every minibatch; the critic fitted to the inverse soft-Q objective."""
         learner = self.learner
+        if self.config.absorbing and float(learner.config.gamma) >= 1.0:
+            raise UserError(
+                "IQ-Learn: absorbing states need the learner's gamma below 1 (their weight is "
+                "1 / (1 - gamma)); set learner.gamma=0.99 or absorbing=false"
+            )
         learner.replay = self.mixed_replay(None)  # type: ignore[attr-defined]
         learner.objective = (  # type: ignore[attr-defined]
             self.dqn_objective if isinstance(learner, DQN) else self.sac_objective
@@ -403,6 +491,8 @@ class IQLearn(OffPolicyImitation):
             torch.from_numpy(mb["expert"]),
             learner.config.gamma,
             cfg.chi2,
+            cfg.value_loss,
+            cfg.absorbing,
         )
         return loss, q
 
@@ -433,30 +523,47 @@ class IQLearn(OffPolicyImitation):
                 mb.expert,
                 learner.config.gamma,
                 self.config.chi2,
+                self.config.value_loss,
+                self.config.absorbing,
             )
             total = total + loss
         return total, q
 
     def implied_reward(
-        self, obs: np.ndarray, actions: np.ndarray, next_obs: np.ndarray, terminated: np.ndarray
+        self,
+        obs: np.ndarray,
+        actions: np.ndarray,
+        next_obs: np.ndarray,
+        terminated: np.ndarray,
+        expert: np.ndarray,
     ) -> torch.Tensor:
-        """``Q(s, a) - gamma (1 - terminated) V(s')`` of a batch (the critics' mean for SAC)."""
-        learner = self.learner
+        """``Q(s, a) - y`` of a minibatch, ``y`` as :func:`iq_loss` has it.
+
+        The critics' mean for SAC; ``expert`` marks the demonstrated rows, which set the
+        absorbing state's value (:func:`absorbing_value`).
+        """
+        learner, cfg = self.learner, self.config
         gamma = float(learner.config.gamma)
-        done = torch.from_numpy(np.asarray(terminated, dtype=np.float32))
+        done = torch.from_numpy(np.asarray(terminated, dtype=bool))
+        demonstrated = torch.from_numpy(np.asarray(expert, dtype=bool))
         with torch.no_grad():
             if isinstance(learner, DQN):
                 policy = learner.q_policy
                 a = torch.from_numpy(np.asarray(actions) - policy.start).long()
                 q = policy.q_values(obs).gather(1, a[:, None])[:, 0]
-                next_v = soft_value(policy.q_values(next_obs), self.config.temperature)
+                next_v = soft_value(policy.q_values(next_obs), cfg.temperature)
             else:
                 assert isinstance(learner, SAC)
                 actor, alpha = learner.actor, learner.log_alpha.detach().exp()
                 x, next_x = actor.encode(obs), actor.encode(next_obs)
                 q = learner.q_values(x, actor.to_unit(actions)).mean(0)
                 next_v = self._sac_values(learner, next_x, alpha).mean(0)
-        return q - gamma * (1 - done) * next_v
+            after = torch.zeros_like(next_v)
+            if cfg.absorbing and bool(done.any()):
+                after = absorbing_value(
+                    q, done, demonstrated, gamma, cfg.chi2, cfg.value_loss
+                ).expand_as(next_v)
+        return q - gamma * torch.where(done, after, next_v)
 
     def learned_reward(self) -> LearnedReward:
         """A network fitted to :meth:`implied_reward` on demonstrated and replayed transitions."""
@@ -475,7 +582,9 @@ class IQLearn(OffPolicyImitation):
         optimizer = torch.optim.Adam(net.parameters(), lr=1e-3)
         for _ in range(cfg.reward_steps):
             mb = replay.sample(256, generator)
-            target = self.implied_reward(mb["obs"], mb["actions"], mb["next_obs"], mb["terminated"])
+            target = self.implied_reward(
+                mb["obs"], mb["actions"], mb["next_obs"], mb["terminated"], mb["expert"]
+            )
             loss = (net(mb["obs"], mb["actions"]) - target).pow(2).mean()
             optimizer.zero_grad(set_to_none=True)
             loss.backward()
