@@ -9,11 +9,17 @@ learner:
   ``disc_ratio`` Adam steps per env step, after each of the learner's updates;
 - every minibatch the learner replays is rewarded by the *current* discriminator
   (:mod:`apprentice.rl.replay` relabels it), not by the one that saw it collected;
-- the reward is DAC's ``log D - log(1 - D) = z`` (``reward=logit``), measured from the absorbing
-  state's: ``r = z - z_abs``. An episode's end is worth ``z_abs / (1 - gamma)`` in DAC's
-  formulation, whose learner bootstraps through absorbing transitions; subtracting ``z_abs`` from
+- the reward is GAIL's ``-log(1 - D)`` (``reward=positive``), measured from the absorbing state's:
+  ``r = form(z) - form(z_abs)``. An episode's end is worth ``form(z_abs) / (1 - gamma)`` in
+  DAC's formulation, whose learner bootstraps through absorbing transitions; subtracting it from
   every reward moves every value by the same constant, so a learner that values a terminal state
-  at 0 (all of ours) learns the same policy without absorbing transitions in its replay;
+  at 0 (all of ours) learns the same policy without absorbing transitions in its replay. The DAC
+  paper's ``log D - log(1 - D) = z`` (``reward=logit``) is unbounded below, and on a task whose
+  expert never ends an episode (Hopper's never falls) nothing holds ``z_abs`` up: Adam drives it
+  to about -18, where its step vanishes, and every step alive is then worth +18 whatever the
+  policy does (on Hopper-v5 from 4 demonstrations, SAC learned to stand still: 0.31 normalized
+  after 250k env steps). ``-log(1 - D)`` of so low a logit is 0, and staying alive is worth no
+  more than the discriminator says the policy's own steps are;
 - the gradient penalty (weight 10, the paper's) is on by default: with off-policy replay, a
   discriminator that separates perfectly gives rewards with no slope to follow.
 """
@@ -69,8 +75,8 @@ class DACConfig(OffPolicyImitationConfig):
 
     demo_fraction: float = 0.0
     """Unused by DAC: its learner replays its own transitions only."""
-    reward: str = "logit"
-    """Reward form of the discriminator's logit (DAC's ``log D - log(1 - D)``)."""
+    reward: str = "positive"
+    """Reward form of the discriminator's logit (GAIL's ``-log(1 - D)``; see the module docs)."""
     disc_ratio: float = 0.125
     """Discriminator Adam steps per env step."""
     disc_batch_size: int = 256
