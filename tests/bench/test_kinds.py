@@ -4,12 +4,14 @@ suite runs again, keeping its learning curve and adding up its training clock.""
 from __future__ import annotations
 
 import json
+import os
 from dataclasses import replace
 from pathlib import Path
 
 import pytest
 
 from apprentice.bench import kinds, load_suite
+from apprentice.errors import UserError
 
 SUITE = """
 name = "resume-test"
@@ -133,21 +135,33 @@ def test_a_stable_baselines3_expert_cell_keeps_the_same_budget(
 
 
 def test_an_expert_suite_refuses_a_peer_it_cannot_run(tmp_path: Path) -> None:
-    from apprentice.errors import UserError
-
     path = tmp_path / "suite.toml"
     path.write_text(EXPERTS.replace('learners = ["td3"]', 'learners = ["td3=ppo"]'))
     with pytest.raises(UserError, match="has no 'ppo' here; it runs td3, sac, crossq"):
         load_suite(path)
 
 
-def test_a_cell_takes_its_share_of_the_cores() -> None:
-    import os
-
+def test_a_cell_takes_its_share_of_the_cores(monkeypatch: pytest.MonkeyPatch) -> None:
     from apprentice.bench.executor import cell_threads
 
+    monkeypatch.delenv("APPRENTICE_THREADS", raising=False)  # the suite's own cap (conftest)
     cores = len(os.sched_getaffinity(0))
     assert cell_threads(None, 1) == cores
     assert cell_threads(None, cores) == 1
     assert cell_threads(None, None) == 1  # one worker per core
     assert cell_threads("127.0.0.1:6379", 1) == 1  # a cluster's cell has its one CPU
+
+
+def test_a_driver_capped_by_apprentice_threads_caps_its_cells(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    from apprentice.bench.executor import cell_threads
+
+    monkeypatch.setattr(os, "sched_getaffinity", lambda _pid: {0, 1, 2, 3})
+    monkeypatch.setenv("APPRENTICE_THREADS", "1")
+    assert cell_threads(None, 1) == 1  # a second suite beside this one keeps a core
+    monkeypatch.setenv("APPRENTICE_THREADS", "8")
+    assert cell_threads(None, 2) == 2  # the cap never raises a cell's share
+    monkeypatch.setenv("APPRENTICE_THREADS", "two")
+    with pytest.raises(UserError, match="APPRENTICE_THREADS='two': give a whole number"):
+        cell_threads(None, 1)

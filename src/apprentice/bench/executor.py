@@ -166,13 +166,18 @@ def run_suite(
 def cell_threads(address: str | None, workers: int | None) -> int:
     """Torch threads a cell's learner may take: its share of the cores, one on a cluster.
 
-    On a Ray of our own, ``--workers 1`` gives a cell every core; on a cluster a cell has its
-    one CPU.
+    On a Ray of our own, ``--workers 1`` gives a cell every core, at most ``APPRENTICE_THREADS``
+    where the driver runs with it set (two suites run at once on one machine must share it: each
+    cell taking every core, two SAC cells on two cores ran more than 2.5x slower than on one each); on
+    a cluster a cell has its one CPU.
     """
+    from apprentice.rl.learner import thread_cap  # torch, for a run that starts cells only
+
     if address:
         return 1
     cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
-    return max(1, (cores or 1) // max(1, workers or cores or 1))
+    share = max(1, (cores or 1) // max(1, workers or cores or 1))
+    return min(share, thread_cap() or share)
 
 
 def start_ray(ray: Any, address: str | None, workers: int | None, env: Mapping[str, str]) -> None:

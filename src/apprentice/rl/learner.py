@@ -330,16 +330,22 @@ def auto_threads(network: str) -> int:
     if network == "mlp":
         return 1
     cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    limit = thread_cap()
+    return max(1, min(cores or 1, limit or cores or 1))
+
+
+def thread_cap() -> int | None:
+    """``APPRENTICE_THREADS`` as a number of threads, or None where it is not set."""
     cap = os.environ.get(THREADS_VARIABLE, "")
-    if cap.strip():
-        try:
-            limit = int(cap)
-        except ValueError:
-            raise UserError(f"{THREADS_VARIABLE}={cap!r}: give a whole number of threads") from None
-        if limit < 1:
-            raise UserError(f"{THREADS_VARIABLE}={cap!r}: give at least 1 thread")
-        return max(1, min(cores or 1, limit))
-    return max(1, cores or 1)
+    if not cap.strip():
+        return None
+    try:
+        limit = int(cap)
+    except ValueError:
+        raise UserError(f"{THREADS_VARIABLE}={cap!r}: give a whole number of threads") from None
+    if limit < 1:
+        raise UserError(f"{THREADS_VARIABLE}={cap!r}: give at least 1 thread")
+    return limit
 
 
 def load_learner(path: str | os.PathLike[str]) -> Learner:
