@@ -32,7 +32,9 @@ sleep = {sleep}
 [settings.bad]
 fail = true
 """
-ENV = {**os.environ, "APPRENTICE_QUIET": "1", "RAY_USAGE_STATS_ENABLED": "0"}
+# without the suite's own thread cap (conftest): a driver run with it caps its cells too
+ENV = {k: v for k, v in os.environ.items() if k != "APPRENTICE_THREADS"}
+ENV |= {"APPRENTICE_QUIET": "1", "RAY_USAGE_STATS_ENABLED": "0"}
 
 
 def suite(tmp_path: Path, learners: list[str], sleep: float, retries: int = 1) -> Path:

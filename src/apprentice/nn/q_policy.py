@@ -105,7 +105,8 @@ class QPolicy(Policy):
         """``argmax_a Q(s, a)`` per observation, in the action space's units."""
         with torch.no_grad():
             best = self.q_values(obs).argmax(-1).numpy()
-        return (best + self.start).astype(self.action_space.dtype)
+        actions: np.ndarray = (best + self.start).astype(self.action_space.dtype)
+        return actions
 
     def epsilon_greedy(self, obs: np.ndarray, epsilon: float) -> np.ndarray:
         """Greedy actions, each replaced with probability ``epsilon`` by a uniform one."""

@@ -224,10 +224,9 @@ class TorchPolicy(ModulePolicy):
         """The head's actions -> a NumPy batch in the space's units (Box actions clipped)."""
         space = self.action_space
         actions = a.numpy()
-        if isinstance(space, spaces.Discrete):
-            return (actions + int(space.start)).astype(space.dtype)
-        if isinstance(space, spaces.MultiDiscrete):
-            return (actions + space.start).astype(space.dtype)
+        if isinstance(space, spaces.Discrete | spaces.MultiDiscrete):
+            shifted: np.ndarray = (actions + space.start).astype(space.dtype)
+            return shifted
         assert isinstance(space, spaces.Box)
         actions = actions.reshape(len(actions), *space.shape)
         return np.asarray(np.clip(actions, space.low, space.high), dtype=space.dtype)
