@@ -43,7 +43,7 @@ from rich.table import Table
 import apprentice  # noqa: F401  (registers the envs)
 from apprentice.data import Dataset, collect, save_dataset
 from apprentice.envs.pursuit import PursuitConfig, PursuitVectorEnv, best_response, collaborative
-from apprentice.envs.pursuit.players import EVAL_SEED, play_games
+from apprentice.envs.pursuit.envs import EVAL_SEED, play_games
 from apprentice.nn.policy import FunctionPolicy
 from apprentice.runs.teams import TeamsArgs, train_teams
 

@@ -120,7 +120,7 @@ def test_imitation_round_learns_a_team_from_recorded_games(tmp_path):
     assert data["rounds"][0]["team"] == "computer"
     # the cloned team captures far more often than computers moving at random
     rng = np.random.default_rng(0)
-    from apprentice.envs.pursuit.players import play_games
+    from apprentice.envs.pursuit.envs import play_games
 
     random_rate = play_games(
         config, "evader", lambda obs: rng.integers(0, 4, (len(obs), 2)), 100

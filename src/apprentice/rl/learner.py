@@ -34,7 +34,6 @@ import numpy as np
 import torch
 from gymnasium.vector import VectorEnv
 
-from apprentice import registry
 from apprentice._fs import replace_folder
 from apprentice.config import config_from_json
 from apprentice.errors import DataError, UserError
@@ -348,6 +347,24 @@ def thread_cap() -> int | None:
     return limit
 
 
+def _learner_class(algo: str) -> type[Learner]:
+    """The :class:`Learner` subclass whose own config is ``algo``'s (a checkpoint's writer).
+
+    Looked up among the subclasses rather than in :mod:`apprentice.registry`, which names this
+    class in its annotations: the two would import each other.
+    """
+    found, todo = [], list(Learner.__subclasses__())
+    while todo:
+        cls = todo.pop()
+        todo.extend(cls.__subclasses__())
+        own = cls.__dict__.get("config_class")
+        if own is not None and own.__dict__.get("algo") == algo:
+            found.append(cls)
+    if not found:
+        raise UserError(f"unknown RL algorithm {algo!r}: this checkpoint needs a newer apprentice")
+    return found[-1]
+
+
 def load_learner(path: str | os.PathLike[str]) -> Learner:
     """Load a checkpoint written by :meth:`Learner.save`."""
     import apprentice.rl  # noqa: F401 - registers every learner
@@ -360,7 +377,7 @@ def load_learner(path: str | os.PathLike[str]) -> Learner:
         state = json.loads(file.read_text())
         if int(state.get("format_version", 1)) > FORMAT_VERSION:
             raise DataError(f"{file}: written by a newer apprentice; upgrade")
-        cls = registry.learner(state["algo"])
+        cls = _learner_class(str(state["algo"]))
         config = config_from_json(cls.config_class, state["config"])
         seed, env_steps, n_updates = (
             int(state["seed"]),

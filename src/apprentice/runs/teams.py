@@ -11,7 +11,7 @@ policies so far (each game draws one). Each round is a run folder of its own und
 round (and finishes an interrupted RL round from its checkpoint), and can add rounds.
 
 After every round its policy plays 1,000 new games (game ``i`` reset with seed
-:data:`~apprentice.envs.pursuit.players.EVAL_SEED` ``+ i``, most likely actions) against every
+:data:`~apprentice.envs.pursuit.envs.EVAL_SEED` ``+ i``, most likely actions) against every
 policy of the other team so far: the win-rate matrix, written as ``matrix.md`` and the heat map
 ``matrix.png``. With ``exact``, where the game allows (one human, the default game's size), each
 computer policy's exploitability (Team Human's exact best response's win rate against it over
@@ -34,16 +34,10 @@ from gymnasium import spaces
 from apprentice import registry
 from apprentice.data import Dataset, Trajectory, load_dataset
 from apprentice.envs.pursuit import PursuitConfig, PursuitVectorEnv
+from apprentice.envs.pursuit.envs import EVAL_SEED, play_games
 from apprentice.envs.pursuit.exact import MAX_STATES, best_response, n_states
 from apprentice.envs.pursuit.game import observation_bounds
-from apprentice.envs.pursuit.players import (
-    EVAL_SEED,
-    ego_observations,
-    ego_space,
-    play_games,
-    team_player,
-    team_size,
-)
+from apprentice.envs.pursuit.players import ego_observations, ego_space, team_player, team_size
 from apprentice.errors import DataError, UserError
 from apprentice.runs.expert import ExpertArgs, train_expert
 from apprentice.runs.folder import RunFolder

@@ -352,3 +352,33 @@ class PursuitVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
         return tuple(
             render.to_array(render.draw(self.game, g, self.scores[g])) for g in range(self.n_games)
         )
+
+
+EVAL_SEED = 1_000_000
+"""Game ``i`` of an evaluation is reset with seed ``EVAL_SEED + i`` (the Table 4.1 benchmark's)."""
+
+
+def play_games(
+    config: PursuitConfig,
+    human: Any,
+    computer: Any,
+    games: int = 1000,
+    seed: int = EVAL_SEED,
+) -> np.ndarray:
+    """Whether Team Human won each of ``games`` new games, game ``i`` reset with ``seed + i``.
+
+    ``human`` and ``computer`` name players as :func:`team_player` does; saved policies play
+    their most likely actions (the computer team samples if ``config.greedy_opponent`` is False).
+    """
+    cfg = config.replace(team="human", decentralised=False, joint_action=False)
+    env = PursuitVectorEnv(games, cfg, opponent=team_player(cfg, "computer", computer))
+    humans = team_player(cfg, "human", human, greedy=True)
+    obs, _ = env.reset(seed=seed)
+    won = np.full(games, -1)
+    for _ in range(cfg.max_steps):
+        obs, _, term, trunc, info = env.step(humans.act(obs, np.full(games, 0.5)))
+        new = (term | trunc) & (won < 0)
+        won[new] = info["won"][new]
+        if (won >= 0).all():
+            break
+    return won.astype(bool)
