@@ -11,6 +11,7 @@ from pathlib import Path
 import pytest
 
 from apprentice.bench import kinds, load_suite
+from apprentice.bench.kinds import common
 from apprentice.errors import UserError
 
 SUITE = """
@@ -51,7 +52,7 @@ def test_a_stopped_offpolicy_cell_continues_from_its_checkpoint(
     kind = kinds.get("imitation")
     shared = kind.prepare(suite, cell, None)
 
-    scored = kinds.mean_return
+    scored = common.mean_return
     calls: list[int] = []
 
     def stop_at_the_third(*args: object, **kwargs: object) -> float:
@@ -60,7 +61,7 @@ def test_a_stopped_offpolicy_cell_continues_from_its_checkpoint(
             raise Stopped
         return scored(*args, **kwargs)
 
-    monkeypatch.setattr(kinds, "mean_return", stop_at_the_third)
+    monkeypatch.setattr(common, "mean_return", stop_at_the_third)
     with pytest.raises(Stopped):
         kind.run(suite, cell, shared)
     saved = json.loads((folder / "curve.json").read_text())
@@ -69,7 +70,7 @@ def test_a_stopped_offpolicy_cell_continues_from_its_checkpoint(
     assert state["env_steps"] == 1024  # the checkpoint sits at the curve's last point
 
     calls.clear()
-    monkeypatch.setattr(kinds, "mean_return", stop_at_the_third)  # counts again; stops nothing now
+    monkeypatch.setattr(common, "mean_return", stop_at_the_third)  # counts again; stops nothing now
     result = kind.run(suite, cell, shared)
     assert len(calls) == 1  # one new point: the first two were not trained or scored again
     assert [tuple(p) for p in result["curve"][:2]] == [tuple(p) for p in saved["points"]]
@@ -165,3 +166,48 @@ def test_a_driver_capped_by_apprentice_threads_caps_its_cells(
     monkeypatch.setenv("APPRENTICE_THREADS", "two")
     with pytest.raises(UserError, match="APPRENTICE_THREADS='two': give a whole number"):
         cell_threads(None, 1)
+
+
+EVD = """
+name = "evd-test"
+title = "MaxEnt IRL on a small object world"
+kind = "evd"
+
+[grid]
+task = ["apprentice/ObjectWorld-v0"]
+learner = ["maxent"]
+demos = [16]
+seed = [1]
+
+[settings.maxent]
+set = ["iterations=20"]
+
+[references]
+env_kwargs = { size = 8, n_objects = 12 }
+"""
+
+
+def test_an_evd_cell_learns_on_its_seeds_world_as_apprentice_train_does(tmp_path: Path) -> None:
+    import gymnasium as gym
+
+    from apprentice.config import build_config
+    from apprentice.data import collect
+    from apprentice.irl.maxent import MaxEntConfig, expected_value_difference, maxent_irl
+    from apprentice.rl.planning import optimal_policy
+
+    path = tmp_path / "suite.toml"
+    path.write_text(EVD)
+    suite = load_suite(path)
+    cell = suite.cells()[0]
+    kind = kinds.get("evd")
+    result = kind.run(suite, cell, kind.prepare(suite, cell, None))
+
+    env = gym.make("apprentice/ObjectWorld-v0", size=8, n_objects=12, layout_seed=1)
+    mdp = env.unwrapped.mdp  # type: ignore[attr-defined]
+    demos = collect(optimal_policy(mdp), env, n_episodes=16, seed=1, deterministic=True)
+    env.close()
+    alone = maxent_irl(mdp, demos, build_config(MaxEntConfig, ["iterations=20"]), seed=1)
+    evd = expected_value_difference(mdp, alone.reward.table)
+    assert result["evd"] == pytest.approx(evd, rel=1e-9)  # the world of the cell's seed
+    assert 0.0 < result["score"] <= 1.0
+    assert result["score"] == pytest.approx(1.0 - evd / result["optimal_value"])

@@ -45,7 +45,7 @@ import hashlib
 import itertools
 import json
 import tomllib
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -246,6 +246,54 @@ class Suite:
         }
 
 
+@dataclass(frozen=True)
+class CellKind:
+    """One kind of cell (see the module docstring)."""
+
+    name: str
+    summary: str
+    axes: Mapping[str, type]
+    """Grid axes and the type of their values."""
+    required: tuple[str, ...]
+    settings: Mapping[str, str]
+    """Fields of ``[settings.LEARNER]`` and what each sets."""
+    references: Mapping[str, str]
+    """Fields of ``[references]`` and what each sets."""
+    metric: str
+    """The figure the report aggregates (higher is better)."""
+    check: Callable[[Suite, str], None]
+    run: Callable[[Suite, Cell, Any], dict[str, Any]]
+    group: Callable[[Cell], str | None] = field(default=lambda cell: None)
+    """Cells with the same group share one ``prepare`` (None: nothing to share)."""
+    prepare: Callable[[Suite, Cell, Mapping[str, Any] | None], dict[str, Any]] | None = None
+    """``prepare(suite, first_cell, cached) -> shared``: ``cached`` is what an earlier run
+    saved of it (:data:`SAVED` keys), so a rerun does not train the expert again."""
+    cpus: float = 1.0
+
+
+SAVED = ("files", "random", "expert", "expert_source")
+"""Keys of a prepared group the run folder keeps (the expert's files, the references)."""
+_KINDS: dict[str, CellKind] = {}
+
+
+def register_kind(kind: CellKind) -> CellKind:
+    """Add (or replace) a cell kind."""
+    _KINDS[kind.name] = kind
+    return kind
+
+
+def get(name: str, where: str = "suite") -> CellKind:
+    """The kind called ``name``; an error naming the file lists the kinds."""
+    if name not in _KINDS:
+        raise UserError(f"{where}: unknown kind {name!r}; kinds: {', '.join(sorted(_KINDS))}")
+    return _KINDS[name]
+
+
+def kinds() -> dict[str, CellKind]:
+    """Every registered kind by name."""
+    return dict(_KINDS)
+
+
 def shipped() -> dict[str, str]:
     """The suites that ship with apprentice: name -> title."""
     out = {}
@@ -279,7 +327,6 @@ def load_suite(name: str | Path) -> Suite:
 
 def suite_from_dict(data: Mapping[str, Any], where: str = "suite") -> Suite:
     """A :class:`Suite` from a parsed file (or a run folder's ``suite.json``), checked."""
-    from apprentice.bench import kinds
 
     def fail(message: str) -> UserError:
         return UserError(f"{where}: {message}")
@@ -290,7 +337,7 @@ def suite_from_dict(data: Mapping[str, Any], where: str = "suite") -> Suite:
     for name in ("name", "title", "kind"):
         if not isinstance(data.get(name), str) or not data[name]:
             raise fail(f"{name!r} is required: {FIELDS[name]}")
-    kind = kinds.get(data["kind"], where)
+    kind = get(data["kind"], where)
     grid = _axes(data.get("grid"), "grid", kind, where, required=True)
     quick = _axes(data.get("quick", {}), "quick", kind, where, required=False)
     settings = data.get("settings", {})

@@ -17,9 +17,9 @@ from apprentice.cli.common import (
     env_kwargs,
     write_json,
 )
-from apprentice.eval import METRICS
+from apprentice.eval import metrics as registered_metrics
 
-METRICS_HELP = "; ".join(f"{name}: {what}" for name, what in METRICS.items())
+METRICS_HELP = "; ".join(f"{m.name}: {m.summary}" for m in registered_metrics().values())
 
 
 def evaluate(
@@ -35,13 +35,17 @@ def evaluate(
     deterministic: Annotated[bool, typer.Option(help="Take the most likely action.")] = False,
     expert: Annotated[
         str | None,
-        typer.Option(help="Measure random and this expert's returns to normalize the score."),
+        typer.Option(
+            help="Measure a random policy and this expert with the same metric to normalize "
+            "its headline figure (the mean return, the distance driven)."
+        ),
     ] = None,
     random_return: Annotated[
-        float | None, typer.Option(help="Reference return of a random policy.")
+        float | None,
+        typer.Option(help="A random policy's reference (of the metric's headline figure)."),
     ] = None,
     expert_return: Annotated[
-        float | None, typer.Option(help="Reference return of the expert.")
+        float | None, typer.Option(help="The expert's reference (of the metric's headline figure).")
     ] = None,
     metrics: Annotated[str, typer.Option(help=METRICS_HELP)] = "returns",
     plot: Annotated[

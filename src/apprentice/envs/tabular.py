@@ -433,11 +433,11 @@ def tabular_mdp(env: Any) -> TabularMDP:
     return mdp
 
 
-def mdp_of(env_id: str) -> TabularMDP:
-    """The :class:`TabularMDP` of env ``env_id`` (made, read and closed), or a clear error."""
+def mdp_of(env_id: str, **env_kwargs: Any) -> TabularMDP:
+    """The :class:`TabularMDP` of env ``env_id`` (made with ``env_kwargs``, read and closed)."""
     from apprentice.envs import make
 
-    env = make(env_id)
+    env = make(env_id, **env_kwargs)
     try:
         return tabular_mdp(env)
     finally:

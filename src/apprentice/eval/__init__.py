@@ -1,7 +1,9 @@
-"""Evaluation of policies: metrics, loops and reports."""
+"""Evaluation of policies: metrics, loops and reports.
 
-from collections.abc import Mapping
+Importing the package registers every metric (:mod:`apprentice.eval.metrics`).
+"""
 
+from apprentice.eval import driving, highway
 from apprentice.eval.evaluate import (
     EvalResult,
     References,
@@ -10,21 +12,19 @@ from apprentice.eval.evaluate import (
     normalized_score,
     summarize,
 )
-
-METRICS: Mapping[str, str] = {
-    "returns": "returns, lengths, success rate, expert-normalized score",
-    "driving": "Duckietown lane following's survival time, distance, lateral deviation and "
-    "time off the road, medians over episodes; CarRacing",
-    "highway": "collision rate, mean speed, merge success; highway-env",
-}
-"""The sets of metrics an evaluation reports (``apprentice eval --metrics``)."""
+from apprentice.eval.metrics import Measured, Metric, metric, metrics
 
 __all__ = [
-    "METRICS",
     "EvalResult",
+    "Measured",
+    "Metric",
     "References",
+    "driving",
     "evaluate",
+    "highway",
     "measure_references",
+    "metric",
+    "metrics",
     "normalized_score",
     "summarize",
 ]

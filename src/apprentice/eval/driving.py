@@ -33,6 +33,7 @@ from apprentice.envs import make
 from apprentice.envs.driving import car_state, centerline, lap_length, project
 from apprentice.errors import UserError
 from apprentice.eval.evaluate import recorded
+from apprentice.eval.metrics import Measured, register_metric
 
 __all__ = [
     "DrivenEpisode",
@@ -256,3 +257,47 @@ def render_episode(
 
 def _is_car_racing(env: gym.Env[Any, Any]) -> bool:
     return callable(getattr(env.unwrapped, "_create_track", None))  # CarRacing, before a reset too
+
+
+def _driving(
+    policy: Any,
+    env_id: str,
+    episodes: int,
+    *,
+    n_envs: int,
+    seed: int,
+    deterministic: bool,
+    progress: bool = False,
+    **env_kwargs: Any,
+) -> Measured:
+    """The ``driving`` metric: :func:`drive`, each episode and the medians."""
+    driven = drive(
+        policy,
+        env_id,
+        episodes,
+        n_envs=n_envs,
+        seed=seed,
+        deterministic=deterministic,
+        progress=progress,
+        **env_kwargs,
+    )
+    rows = [
+        {"episode": i, "track": e.track_seed, **e.metrics.to_dict()} for i, e in enumerate(driven)
+    ]
+    median = summarize_driving([e.metrics for e in driven]).to_dict()
+    return Measured(
+        figures={k: float(v) for k, v in median.items()},
+        rows=[*rows, {"episode": "median", "track": "", **median}],
+        data={"median": median, "episodes": rows},
+        episodes=list(driven),
+    )
+
+
+register_metric(
+    "driving",
+    summary="Duckietown lane following's survival time, distance, lateral deviation and "
+    "time off the road, medians over episodes; CarRacing",
+    headline="distance",
+    measure=_driving,
+    most_envs=5,
+)

@@ -14,6 +14,7 @@ from apprentice.data.rollout import SupportsAct, collect
 from apprentice.data.types import Trajectory
 from apprentice.envs import make_vec
 from apprentice.errors import UserError
+from apprentice.eval.metrics import Measured, register_metric
 from apprentice.nn.policy import RandomPolicy
 
 SUCCESS_KEYS = ("is_success", "success", "win", "won")
@@ -205,3 +206,50 @@ def measure_references(
     random = evaluate(RandomPolicy(obs_space, act_space, seed=seed), env, n_episodes, seed=seed)
     expert_result = evaluate(expert, env, n_episodes, seed=seed, deterministic=deterministic)
     return References(random=random.mean_return, expert=expert_result.mean_return)
+
+
+def _returns(
+    policy: SupportsAct,
+    env_id: str,
+    episodes: int,
+    *,
+    n_envs: int,
+    seed: int,
+    deterministic: bool,
+    progress: bool = False,
+    **env_kwargs: Any,
+) -> Measured:
+    """The ``returns`` metric: :func:`evaluate` in ``n_envs`` copies of ``env_id``."""
+    venv = make_vec(env_id, min(n_envs, episodes), **env_kwargs)
+    try:
+        result = evaluate(
+            policy, venv, episodes, seed=seed, deterministic=deterministic, progress=progress
+        )
+    finally:
+        venv.close()
+    figures = {
+        "return": result.mean_return,
+        "std_return": result.std_return,
+        "median_return": result.median_return,
+        "mean_length": result.mean_length,
+    }
+    if result.success_rate is not None:
+        figures["success_rate"] = result.success_rate
+    rows: list[dict[str, Any]] = [
+        {"metric": "episodes", "value": result.n_episodes},
+        {"metric": "mean_return", "value": result.mean_return},
+        {"metric": "std_return", "value": result.std_return},
+        {"metric": "median_return", "value": result.median_return},
+        {"metric": "mean_length", "value": result.mean_length},
+        {"metric": "success_rate", "value": result.success_rate},
+    ]
+    return Measured(figures=figures, rows=rows, data=result.to_dict(), episodes=[result])
+
+
+register_metric(
+    "returns",
+    summary="returns, lengths, success rate, expert-normalized score",
+    headline="return",
+    measure=_returns,
+    most_envs=25,
+)

@@ -18,6 +18,7 @@ import numpy as np
 from apprentice.envs.highway import highway_sim, is_merge, on_ramp
 from apprentice.errors import UserError
 from apprentice.eval.evaluate import recorded
+from apprentice.eval.metrics import Measured, register_metric
 
 __all__ = [
     "HighwayMetrics",
@@ -199,3 +200,43 @@ def drive_highway(
         **env_kwargs,
     )
     return [HighwayMetrics.from_dict(row) for row in rows]
+
+
+def _highway(
+    policy: Any,
+    env_id: str,
+    episodes: int,
+    *,
+    n_envs: int,
+    seed: int,
+    deterministic: bool,
+    progress: bool = False,
+    **env_kwargs: Any,
+) -> Measured:
+    """The ``highway`` metric: :func:`drive_highway`, summarized."""
+    driven = drive_highway(
+        policy,
+        env_id,
+        episodes,
+        n_envs=n_envs,
+        seed=seed,
+        deterministic=deterministic,
+        progress=progress,
+        **env_kwargs,
+    )
+    summary = summarize_highway(driven).to_dict()
+    return Measured(
+        figures={k: float(v) for k, v in summary.items()},
+        rows=[{"metric": k, "value": v} for k, v in summary.items()],
+        data={"summary": summary, "episodes": [e.to_dict() for e in driven]},
+        episodes=list(driven),
+    )
+
+
+register_metric(
+    "highway",
+    summary="collision rate, mean speed, merge success; highway-env",
+    headline="mean_return",
+    measure=_highway,
+    most_envs=5,
+)

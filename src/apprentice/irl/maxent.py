@@ -318,7 +318,7 @@ def check_known_dynamics(config: Any, env_id: str, demos: Any) -> None:
 
 def train(config: MaxEntConfig, task: Task) -> Trained:
     """The run contract's ``make``: MaxEnt IRL on the task's world, EVD when its reward is known."""
-    mdp = mdp_of(task.env_id)
+    mdp = mdp_of(task.env_id, **task.env_kwargs)
     result = maxent_irl(mdp, task.demos, config, seed=task.seed, progress=task.progress)
     iterations = len(result.history)
     figures: dict[str, Any] = {"iterations": iterations}

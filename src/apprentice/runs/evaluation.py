@@ -1,26 +1,23 @@
 """Evaluating a policy named as on the command line: what ``apprentice eval`` calls.
 
-Three sets of metrics: ``returns`` (returns, lengths, success rate, the expert-normalized score),
-``driving`` (Duckietown lane following's survival time, distance along the lane, lateral
-deviation and time off the road, per episode and their medians; CarRacing) and ``highway``
-(collision rate, mean speed and merge success; highway-env).
+The figures are a registered metric's (:mod:`apprentice.eval.metrics`: ``returns``, ``driving``,
+``highway``); the expert-normalized score is of the metric's headline figure (the mean return,
+the distance driven), with the random policy's and an expert's measured the same way or given.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
-from apprentice.envs import make, make_vec
+from apprentice.envs import make
 from apprentice.errors import UserError
-from apprentice.eval import METRICS, References, evaluate, measure_references
-from apprentice.eval.driving import drive, render_episode, summarize_driving
-from apprentice.eval.highway import drive_highway, summarize_highway
+from apprentice.eval import Measured, References, metric, normalized_score
+from apprentice.eval.driving import render_episode
 from apprentice.eval.plots import driven_paths
 from apprentice.experts import resolve_expert
-from apprentice.nn.policy import Policy
+from apprentice.nn.policy import RandomPolicy
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -38,13 +35,13 @@ class EvalArgs:
     deterministic: bool = False
     """Take the most likely action."""
     metrics: str = "returns"
-    """One of :data:`METRICS`."""
+    """A registered metric (:func:`apprentice.eval.metrics`)."""
     expert: str | None = None
-    """``returns``: measure a random policy's and this expert's returns to normalize by."""
+    """Measure a random policy's and this expert's headline figures to normalize by."""
     random_return: float | None = None
-    """``returns``: the random policy's reference return, given."""
+    """The random policy's reference (of the metric's headline figure), given."""
     expert_return: float | None = None
-    """``returns``: the expert's reference return, given."""
+    """The expert's reference (of the metric's headline figure), given."""
     env_kwargs: dict[str, Any] = field(default_factory=dict)
     """Keyword arguments of the environment."""
 
@@ -62,17 +59,15 @@ class EvalReport:
 
 def check(args: EvalArgs, *, plot: Path | None = None, render: Path | None = None) -> None:
     """Mistakes in the arguments, found before anything runs."""
-    if args.metrics not in METRICS:
-        raise UserError(f"--metrics: {args.metrics!r} is not one of {', '.join(METRICS)}")
+    metric(args.metrics)
     if plot is not None and args.metrics != "driving":
         raise UserError("--plot draws driven paths: give it with --metrics driving")
     if render is not None and render.suffix.lower() != ".gif":
         raise UserError(f"--render {render}: the episode is written as a GIF; end the path in .gif")
-    if args.metrics == "returns":
-        if (args.random_return is None) != (args.expert_return is None):
-            raise UserError("give both --random-return and --expert-return, or neither")
-        if args.expert is not None and args.random_return is not None:
-            raise UserError("give --expert or the two reference returns, not both")
+    if (args.random_return is None) != (args.expert_return is None):
+        raise UserError("give both --random-return and --expert-return, or neither")
+    if args.expert is not None and args.random_return is not None:
+        raise UserError("give --expert or the two reference returns, not both")
 
 
 def evaluate_policy(
@@ -82,20 +77,56 @@ def evaluate_policy(
     render: Path | None = None,
     progress: bool = False,
 ) -> EvalReport:
-    """Evaluate ``args.policy`` in ``args.env`` with ``args.metrics``.
+    """Evaluate ``args.policy`` in ``args.env`` with the metric ``args.metrics``.
 
     ``plot`` (driving metrics): draw the driven paths there (PNG); ``render``: write one episode
     as an animated GIF there.
     """
     check(args, plot=plot, render=render)
-    measure: Callable[[EvalArgs, Path | None, bool], EvalReport] = {
-        "returns": _returns,
-        "driving": _driving,
-        "highway": _highway,
-    }[args.metrics]
-    report = measure(args, plot, progress)
+    chosen = metric(args.metrics)
+    with make(args.env, **args.env_kwargs) as probe:
+        spaces = (probe.observation_space, probe.action_space)
+    policy = resolve_expert(args.policy, *spaces, seed=args.seed)
+
+    def measure(of: Any, deterministic: bool) -> Measured:
+        return chosen.measure(
+            of,
+            args.env,
+            args.episodes,
+            n_envs=args.n_envs,
+            seed=args.seed,
+            deterministic=deterministic,
+            progress=progress and of is policy,
+            **args.env_kwargs,
+        )
+
+    def headline(of: Any, deterministic: bool) -> float:
+        return measure(of, deterministic).figures[chosen.headline]
+
+    refs = None
+    if args.random_return is not None and args.expert_return is not None:
+        refs = References(random=args.random_return, expert=args.expert_return)
+    elif args.expert is not None:  # the random policy samples; the expert acts as asked
+        expert = resolve_expert(args.expert, *spaces, seed=args.seed)
+        random = RandomPolicy(*spaces, seed=args.seed)
+        refs = References(
+            random=headline(random, False), expert=headline(expert, args.deterministic)
+        )
+    measured = measure(policy, args.deterministic)
+    score = None if refs is None else normalized_score(measured.figures[chosen.headline], refs)
+    named = {"policy": args.policy, "env": args.env}
+    rows = measured.rows
+    if "metric" in rows[0]:  # a table of figures: who, then what
+        rows = [*({"metric": k, "value": v} for k, v in named.items()), *rows]
+    if score is not None:
+        rows = [*rows, {"metric": "normalized", "value": score}]
+    data = {**measured.data, **named, "references": None if refs is None else asdict(refs)}
+    if score is not None:
+        data["normalized"] = score
+    report = EvalReport(title=f"evaluation: {chosen.name}", rows=rows, data=data)
+    if plot is not None:
+        report.files.append(str(driven_paths(measured.episodes, plot, title=args.policy)))
     if render is not None:
-        policy = _policy(args)
         render_episode(
             policy,
             args.env,
@@ -106,104 +137,3 @@ def evaluate_policy(
         )
         report.files.append(str(render))
     return report
-
-
-def _policy(args: EvalArgs) -> Policy:
-    """The policy ``args.policy`` names, checked against the env's spaces."""
-    with make(args.env, **args.env_kwargs) as probe:
-        spaces = (probe.observation_space, probe.action_space)
-    return resolve_expert(args.policy, *spaces, seed=args.seed)
-
-
-def _returns(args: EvalArgs, plot: Path | None, progress: bool) -> EvalReport:
-    venv = make_vec(args.env, args.n_envs, **args.env_kwargs)
-    try:
-        spaces = (venv.single_observation_space, venv.single_action_space)
-        target = resolve_expert(args.policy, *spaces, seed=args.seed)
-        refs = None
-        if args.random_return is not None and args.expert_return is not None:
-            refs = References(random=args.random_return, expert=args.expert_return)
-        elif args.expert is not None:
-            expert = resolve_expert(args.expert, *spaces, seed=args.seed)
-            refs = measure_references(
-                venv, expert, args.episodes, seed=args.seed, deterministic=args.deterministic
-            )
-        result = evaluate(
-            target,
-            venv,
-            args.episodes,
-            seed=args.seed,
-            deterministic=args.deterministic,
-            references=refs,
-            progress=progress,
-        )
-    finally:
-        venv.close()
-    row: dict[str, Any] = {
-        "policy": args.policy,
-        "env": args.env,
-        "episodes": result.n_episodes,
-        "mean_return": result.mean_return,
-        "std_return": result.std_return,
-        "median_return": result.median_return,
-        "mean_length": result.mean_length,
-        "success_rate": result.success_rate,
-        "normalized": result.normalized,
-    }
-    data = {
-        **result.to_dict(),
-        "policy": args.policy,
-        "env": args.env,
-        "references": None if refs is None else asdict(refs),
-    }
-    return EvalReport(
-        title="evaluation", rows=[{"metric": k, "value": v} for k, v in row.items()], data=data
-    )
-
-
-def _driving(args: EvalArgs, plot: Path | None, progress: bool) -> EvalReport:
-    driven = drive(
-        _policy(args),
-        args.env,
-        args.episodes,
-        n_envs=args.n_envs,
-        seed=args.seed,
-        deterministic=args.deterministic,
-        progress=progress,
-        **args.env_kwargs,
-    )
-    rows = [
-        {"episode": i, "track": e.track_seed, **e.metrics.to_dict()} for i, e in enumerate(driven)
-    ]
-    median = summarize_driving([e.metrics for e in driven]).to_dict()
-    files = [] if plot is None else [str(driven_paths(driven, plot, title=args.policy))]
-    return EvalReport(
-        title="driving",
-        rows=[*rows, {"episode": "median", "track": "", **median}],
-        data={"policy": args.policy, "env": args.env, "median": median, "episodes": rows},
-        files=files,
-    )
-
-
-def _highway(args: EvalArgs, plot: Path | None, progress: bool) -> EvalReport:
-    episodes = drive_highway(
-        _policy(args),
-        args.env,
-        args.episodes,
-        n_envs=args.n_envs,
-        seed=args.seed,
-        deterministic=args.deterministic,
-        progress=progress,
-        **args.env_kwargs,
-    )
-    summary = summarize_highway(episodes).to_dict()
-    return EvalReport(
-        title="highway",
-        rows=[{"metric": k, "value": v} for k, v in summary.items()],
-        data={
-            "policy": args.policy,
-            "env": args.env,
-            "summary": summary,
-            "episodes": [e.to_dict() for e in episodes],
-        },
-    )
