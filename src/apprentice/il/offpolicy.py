@@ -31,7 +31,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import time
-from abc import abstractmethod
+from abc import ABC, abstractmethod
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -54,11 +54,8 @@ from apprentice.registry import Kind, Task, Trained, register
 from apprentice.rewards.discriminator import Discriminator
 from apprentice.rewards.learned import LearnedReward
 from apprentice.rl.common import RewardFn, check_spaces
-from apprentice.rl.dqn import DQN
 from apprentice.rl.learner import Callback, Learner, load_learner
-from apprentice.rl.offpolicy import Minibatch, OffPolicyActorCritic
-from apprentice.rl.replay import MixedReplay
-from apprentice.rl.sac import SAC
+from apprentice.rl.replay import Minibatch, MixedReplay, OffPolicyLearner
 
 DEFAULT_STEPS = 300_000
 """Learner env steps of a run when none are given."""
@@ -118,7 +115,7 @@ class OffPolicyImitationConfig:
         check_fields(self, unit=("demo_fraction",), positive=("checkpoint_every",))
 
 
-class OffPolicyImitation:
+class OffPolicyImitation(ABC):
     """An off-policy learner trained on demonstrations mixed into its replay (see the module).
 
     Args:
@@ -143,14 +140,14 @@ class OffPolicyImitation:
         self.config = checked
         self.demos, self.seed = demos, seed
         meta = demos.metadata
-        self.learner = learner or self.build_learner(
+        built = learner or self.build_learner(
             self.config, seed, meta.observation_space, meta.action_space
         )
         allowed = self.config.generators
-        if self.learner.algo not in allowed:
-            raise UserError(
-                f"{type(self).__name__} runs on {', '.join(allowed)}, not {self.learner.algo}"
-            )
+        if built.algo not in allowed or not isinstance(built, OffPolicyLearner):
+            raise UserError(f"{type(self).__name__} runs on {', '.join(allowed)}, not {built.algo}")
+        self.learner: OffPolicyLearner = built
+        """The off-policy learner, changed only through its public interface."""
         self._installed = False
 
     @classmethod
@@ -176,7 +173,7 @@ class OffPolicyImitation:
         """The reward the learner collects and replays with (None: the replay's labels)."""
         return None
 
-    def after_update(self, learner: Learner, metrics: dict[str, float]) -> None:
+    def after_update(self, learner: Learner, metrics: dict[str, float]) -> None:  # noqa: B027 - a hook
         """Called after each learner update (DAC trains its discriminator here)."""
 
     def learned_reward(self) -> LearnedReward | None:
@@ -187,14 +184,15 @@ class OffPolicyImitation:
         """The algorithm's own state to checkpoint: tensors and JSON."""
         return {}, {}
 
-    def load_extra_state(self, tensors: dict[str, torch.Tensor], state: dict[str, Any]) -> None:
+    def load_extra_state(self, tensors: dict[str, torch.Tensor], state: dict[str, Any]) -> None:  # noqa: B027
         """Restore :meth:`extra_state`."""
 
     # -- the loop -------------------------------------------------------------------------------
     def mixed_replay(self, labels: tuple[float, float] | None) -> MixedReplay:
         """The learner's buffer with ``demo_fraction`` demonstrated rows in every minibatch."""
-        buffer = self.learner.buffer  # type: ignore[attr-defined]
-        return MixedReplay(buffer, self.demos.transitions(), self.config.demo_fraction, labels)
+        return self.learner.mixed_replay(
+            self.demos.transitions(), self.config.demo_fraction, labels
+        )
 
     def setup(self, env: str | gym.Env[Any, Any] | VectorEnv) -> VectorEnv:
         """Set the learner up on ``env`` (checked against the demonstrations) and install."""
@@ -413,7 +411,7 @@ class SQIL(OffPolicyImitation):
 
     def install(self) -> None:
         """Demonstrated rows labelled 1 and replayed ones 0 in every minibatch."""
-        self.learner.replay = self.mixed_replay((0.0, 1.0))  # type: ignore[attr-defined]
+        self.learner.draw_from(self.mixed_replay((0.0, 1.0)))
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -469,13 +467,11 @@ class IQLearn(OffPolicyImitation):
                 "IQ-Learn: absorbing states need the learner's gamma below 1 (their weight is "
                 "1 / (1 - gamma)); set learner.gamma=0.99 or absorbing=false"
             )
-        learner.replay = self.mixed_replay(None)  # type: ignore[attr-defined]
-        learner.objective = (  # type: ignore[attr-defined]
-            self.dqn_objective if isinstance(learner, DQN) else self.sac_objective
-        )
+        learner.fit_critic_with(self)
+        learner.draw_from(self.mixed_replay(None))
 
-    def dqn_objective(
-        self, learner: DQN, mb: dict[str, np.ndarray]
+    def q_learning_loss(
+        self, learner: Any, mb: dict[str, np.ndarray]
     ) -> tuple[torch.Tensor, torch.Tensor]:
         """:func:`iq_loss` with the soft value over Discrete actions (online network both ends)."""
         policy, cfg = learner.q_policy, self.config
@@ -496,23 +492,15 @@ class IQLearn(OffPolicyImitation):
         )
         return loss, q
 
-    def _sac_values(
-        self, learner: OffPolicyActorCritic, x: torch.Tensor, alpha: torch.Tensor
-    ) -> torch.Tensor:
-        """``Q_i(s, a~pi) - alpha log pi(a|s)`` per critic, the actor held fixed: ``(2, batch)``."""
-        with torch.no_grad():
-            a, log_prob = learner.actor.sample(x, learner.generator)
-        return learner.q_values(x, a) - alpha * log_prob
-
-    def sac_objective(
-        self, learner: OffPolicyActorCritic, mb: Minibatch, alpha: torch.Tensor
+    def actor_critic_loss(
+        self, learner: Any, mb: Minibatch, alpha: torch.Tensor
     ) -> tuple[torch.Tensor, torch.Tensor]:
         """:func:`iq_loss` on each critic, with SAC's soft value."""
         if mb.expert is None:
             raise UserError("IQ-Learn needs demonstrations mixed into the replay")
         q = learner.q_values(mb.x, mb.actions)
-        v = self._sac_values(learner, mb.x, alpha)
-        next_v = self._sac_values(learner, mb.next_x, alpha)
+        v = learner.soft_values(mb.x, alpha)
+        next_v = learner.soft_values(mb.next_x, alpha)
         total = torch.zeros(())
         for i in range(len(q)):
             loss, self.metrics = iq_loss(
@@ -546,18 +534,8 @@ class IQLearn(OffPolicyImitation):
         gamma = float(learner.config.gamma)
         done = torch.from_numpy(np.asarray(terminated, dtype=bool))
         demonstrated = torch.from_numpy(np.asarray(expert, dtype=bool))
+        q, next_v = learner.soft_q(obs, actions, next_obs, cfg.temperature)
         with torch.no_grad():
-            if isinstance(learner, DQN):
-                policy = learner.q_policy
-                a = torch.from_numpy(np.asarray(actions) - policy.start).long()
-                q = policy.q_values(obs).gather(1, a[:, None])[:, 0]
-                next_v = soft_value(policy.q_values(next_obs), cfg.temperature)
-            else:
-                assert isinstance(learner, SAC)
-                actor, alpha = learner.actor, learner.log_alpha.detach().exp()
-                x, next_x = actor.encode(obs), actor.encode(next_obs)
-                q = learner.q_values(x, actor.to_unit(actions)).mean(0)
-                next_v = self._sac_values(learner, next_x, alpha).mean(0)
             after = torch.zeros_like(next_v)
             if cfg.absorbing and bool(done.any()):
                 after = absorbing_value(

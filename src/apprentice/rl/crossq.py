@@ -31,13 +31,15 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import ClassVar
 
+import numpy as np
 import torch
 from torch import nn
 
 from apprentice.config import check_fields
 from apprentice.errors import UserError
 from apprentice.registry import register
-from apprentice.rl.offpolicy import Minibatch, TwinCritic, clipped_double_q_target, critic_loss
+from apprentice.rl.offpolicy import TwinCritic, clipped_double_q_target, critic_loss
+from apprentice.rl.replay import CriticObjectives, Minibatch
 from apprentice.rl.sac import SAC, SACConfig, temperature_loss
 
 RMAX, DMAX = 3.0, 5.0
@@ -184,11 +186,20 @@ class CrossQ(SAC):
         """``(adam_beta1, 0.999)``."""
         return (self.config.adam_beta1, 0.999)
 
+    def fit_critic_with(self, objective: CriticObjectives) -> None:
+        """Refused: CrossQ has no target critics for a replaced critic objective."""
+        raise UserError(
+            "CrossQ has no target critics for a replaced critic objective (IQ-Learn); use SAC"
+        )
+
+    def soft_q(
+        self, obs: np.ndarray, actions: np.ndarray, next_obs: np.ndarray, temperature: float
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """Refused, as :meth:`fit_critic_with`."""
+        self.fit_critic_with(None)  # type: ignore[arg-type]
+        raise AssertionError  # unreachable: fit_critic_with raised
+
     def _gradient_step(self, mb: Minibatch) -> dict[str, float]:
-        if self.objective is not None:
-            raise UserError(
-                "CrossQ has no target critics for a replaced critic objective (IQ-Learn); use SAC"
-            )
         cfg, actor, x, n = self.config, self.actor, mb.x, len(mb.x)
         alpha = self.log_alpha.detach().exp()
         with torch.no_grad():

@@ -53,12 +53,18 @@ from apprentice.nn.q_policy import QPolicy
 from apprentice.registry import Kind, register
 from apprentice.rl.common import RewardFn, RolloutCollector
 from apprentice.rl.learner import (
-    Learner,
     generator_tensor,
     load_optimizer_tensors,
     optimizer_tensors,
 )
-from apprentice.rl.replay import ReplayBuffer, ReplaySource, polyak, rollout_transitions
+from apprentice.rl.replay import (
+    CriticObjectives,
+    OffPolicyLearner,
+    ReplayBuffer,
+    ReplaySource,
+    polyak,
+    rollout_transitions,
+)
 
 DQNObjective = Callable[["DQN", dict[str, np.ndarray]], tuple[torch.Tensor, torch.Tensor]]
 """A loss replacing DQN's TD loss: ``objective(learner, minibatch) -> (loss, Q(s, a))``."""
@@ -191,7 +197,7 @@ def linear_epsilon(config: DQNConfig, progress: float) -> float:
 
 
 # -- the learner --------------------------------------------------------------------------------
-class DQN(Learner):
+class DQN(OffPolicyLearner):
     """DQN and double DQN for ``Discrete`` actions; MLP or CNN Q-networks."""
 
     config_class = DQNConfig
@@ -224,8 +230,7 @@ class DQN(Learner):
         self.replay: ReplaySource = self.buffer
         """Where minibatches come from (an imitation algorithm may mix demonstrations in)."""
         self.objective: DQNObjective | None = None
-        """Replaces the TD loss when set: ``objective(learner, minibatch) -> (loss, Q(s, a))``
-        (IQ-Learn's inverse soft-Q objective)."""
+        """Replaces the TD loss when set (:meth:`fit_critic_with`)."""
         self.target_steps = 0
         """``env_steps`` up to which target updates have been applied."""
         self.gradient_steps = 0
@@ -302,6 +307,21 @@ class DQN(Learner):
             loss=float(np.mean(losses)), q_mean=float(np.mean(qs)), gradient_steps=len(losses)
         )
         return out
+
+    def fit_critic_with(self, objective: CriticObjectives) -> None:
+        """Fit the Q-network to ``objective.q_learning_loss`` in place of the TD loss."""
+        self.objective = objective.q_learning_loss
+
+    def soft_q(
+        self, obs: np.ndarray, actions: np.ndarray, next_obs: np.ndarray, temperature: float
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """``Q(s, a)`` and ``T logsumexp(Q(s', .) / T)``."""
+        policy = self.q_policy
+        with torch.no_grad():
+            a = torch.from_numpy(np.asarray(actions) - policy.start).long()
+            q = policy.q_values(obs).gather(1, a[:, None])[:, 0]
+            next_q = policy.q_values(next_obs)
+            return q, temperature * torch.logsumexp(next_q / temperature, -1)
 
     def td_objective(self, mb: dict[str, np.ndarray]) -> tuple[torch.Tensor, torch.Tensor]:
         """The TD loss of a minibatch (see the module docstring) and ``Q(s, a)``."""

@@ -37,13 +37,19 @@ from apprentice.nn.squashed_policy import SquashedPolicy, check_bounded
 from apprentice.registry import Kind
 from apprentice.rl.common import RewardFn, RolloutCollector, RunningMeanStd
 from apprentice.rl.learner import (
-    Learner,
     auto_threads,
     generator_tensor,
     load_optimizer_tensors,
     optimizer_tensors,
 )
-from apprentice.rl.replay import ReplayBuffer, ReplaySource, rollout_transitions
+from apprentice.rl.replay import (
+    CriticObjectives,
+    Minibatch,
+    OffPolicyLearner,
+    ReplayBuffer,
+    ReplaySource,
+    rollout_transitions,
+)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -95,22 +101,6 @@ class OffPolicyConfig:
             nonnegative=("learning_starts", "threads"),
         )
         check_network_fields(self)
-
-
-@dataclass(frozen=True)
-class Minibatch:
-    """A replayed minibatch, encoded: observations as the networks read them, unit actions."""
-
-    x: torch.Tensor
-    """Encoded observations ``s``."""
-    actions: torch.Tensor
-    """Actions in the actor's ``[-1, 1]`` units."""
-    rewards: torch.Tensor
-    terminated: torch.Tensor
-    next_x: torch.Tensor
-    """Encoded next observations ``s'``."""
-    expert: torch.Tensor | None = None
-    """True for demonstrated rows, where the replay mixes them in (None: it does not)."""
 
 
 CriticObjective = Callable[
@@ -198,7 +188,7 @@ def critic_loss(q: torch.Tensor, targets: torch.Tensor) -> torch.Tensor:
 
 
 # -- the learner ---------------------------------------------------------------------------------
-class OffPolicyActorCritic(Learner):
+class OffPolicyActorCritic(OffPolicyLearner):
     """Squashed actor + twin critics trained from replay; subclasses write ``_gradient_step``."""
 
     config: OffPolicyConfig
@@ -236,8 +226,7 @@ class OffPolicyActorCritic(Learner):
         self.replay: ReplaySource = self.buffer
         """Where minibatches come from (an imitation algorithm may mix demonstrations in)."""
         self.objective: CriticObjective | None = None
-        """Replaces the critics' TD loss when set (SAC only; IQ-Learn's inverse soft-Q
-        objective): ``objective(learner, minibatch, alpha) -> (loss, Q_i(s, a))``."""
+        """Replaces the critics' TD loss when set (:meth:`fit_critic_with`; SAC only)."""
         self.obs_rms = RunningMeanStd(policy.module.obs_mean.shape) if cfg.normalize_obs else None  # type: ignore[union-attr]
         self.gradient_steps = 0
         """Gradient steps taken so far."""
@@ -252,6 +241,20 @@ class OffPolicyActorCritic(Learner):
         )
         """One Adam over every trained parameter: each gradient step is one backward pass of the
         summed losses and one optimizer step (see :meth:`step`)."""
+
+    def fit_critic_with(self, objective: CriticObjectives) -> None:
+        """Refused: only a learner with a soft value (SAC) fits its critic to another loss."""
+        raise UserError(
+            f"{self.algo.upper()} has no soft value for a replaced critic objective (IQ-Learn); "
+            "use SAC"
+        )
+
+    def soft_q(
+        self, obs: np.ndarray, actions: np.ndarray, next_obs: np.ndarray, temperature: float
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """Refused, as :meth:`fit_critic_with`."""
+        self.fit_critic_with(None)  # type: ignore[arg-type]
+        raise AssertionError  # unreachable: fit_critic_with raised
 
     def make_critic(self, in_dim: int) -> TwinCritic:
         """The twin critics over ``in_dim`` inputs (observation and unit action)."""

@@ -6,14 +6,19 @@ adversarial or IRL reward changes while the buffer still holds transitions colle
 older versions, so the learner must see the current reward of every replayed transition, not
 the one stored when it was collected.
 
-A learner draws its minibatches from ``learner.replay``, the buffer itself unless an imitation
-algorithm puts a :class:`MixedReplay` there: a share of every minibatch then comes from the
-demonstrations (SQIL's and IQ-Learn's balanced sampling), with an ``expert`` column saying
-which rows did.
+:class:`OffPolicyLearner` is what imitation may change in an off-policy learner, through its
+methods: where minibatches come from (:meth:`~OffPolicyLearner.draw_from`: a
+:class:`MixedReplay` puts a share of demonstrations in every minibatch, SQIL's and IQ-Learn's
+balanced sampling, with an ``expert`` column saying which rows are), the loss its critic fits
+(:meth:`~OffPolicyLearner.fit_critic_with`: IQ-Learn's objective) and the soft values it reads
+back (:meth:`~OffPolicyLearner.soft_q`); DAC trains its discriminator on the learner's own
+:attr:`~OffPolicyLearner.buffer`.
 """
 
 from __future__ import annotations
 
+from abc import abstractmethod
+from dataclasses import dataclass
 from typing import Any, Protocol
 
 import gymnasium as gym
@@ -23,6 +28,7 @@ from torch import nn
 
 from apprentice.data.types import Transitions
 from apprentice.rl.common import RewardFn, Rollout, call_reward_fn
+from apprentice.rl.learner import Learner
 
 
 def polyak(target: nn.Module, online: nn.Module, tau: float) -> None:
@@ -212,3 +218,78 @@ class MixedReplay:
                 reward_fn, out["obs"], out["actions"], out["next_obs"], out["terminated"]
             )
         return out
+
+
+@dataclass(frozen=True)
+class Minibatch:
+    """A replayed minibatch, encoded: observations as the networks read them, unit actions."""
+
+    x: torch.Tensor
+    """Encoded observations ``s``."""
+    actions: torch.Tensor
+    """Actions in the actor's ``[-1, 1]`` units."""
+    rewards: torch.Tensor
+    terminated: torch.Tensor
+    next_x: torch.Tensor
+    """Encoded next observations ``s'``."""
+    expert: torch.Tensor | None = None
+    """True for demonstrated rows, where the replay mixes them in (None: it does not)."""
+
+
+class CriticObjectives(Protocol):
+    """A loss that replaces an off-policy learner's TD loss, for each kind of learner.
+
+    A Q-learner (DQN) calls :meth:`q_learning_loss` on its raw minibatches, an actor-critic
+    (SAC) :meth:`actor_critic_loss` on its encoded ones, so the objective is written once per
+    kind and no caller asks which kind a learner is.
+    """
+
+    def q_learning_loss(
+        self, learner: Any, mb: dict[str, np.ndarray]
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """``(loss, Q(s, a))`` of a DQN minibatch."""
+        ...
+
+    def actor_critic_loss(
+        self, learner: Any, mb: Minibatch, alpha: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """``(loss, Q_i(s, a))`` of an actor-critic minibatch, ``alpha`` its entropy weight."""
+        ...
+
+
+class OffPolicyLearner(Learner):
+    """A learner that fits from a replay of its transitions (DQN, SAC, TD3, CrossQ).
+
+    The public interface off-policy imitation (DAC, SQIL, IQ-Learn) uses, and nothing else of
+    the learner: see the module docstring.
+    """
+
+    buffer: ReplayBuffer
+    """The learner's own transitions, as collected."""
+    replay: ReplaySource
+    """Where its minibatches come from: :attr:`buffer` unless :meth:`draw_from` replaced it."""
+
+    def draw_from(self, source: ReplaySource) -> None:
+        """Draw every minibatch from ``source`` (a :class:`MixedReplay` of :attr:`buffer`)."""
+        self.replay = source
+
+    def mixed_replay(
+        self, demos: Transitions, fraction: float, labels: tuple[float, float] | None = None
+    ) -> MixedReplay:
+        """:attr:`buffer` with ``fraction`` of every minibatch from ``demos`` (see MixedReplay)."""
+        return MixedReplay(self.buffer, demos, fraction, labels)
+
+    @abstractmethod
+    def fit_critic_with(self, objective: CriticObjectives) -> None:
+        """Fit the critic to ``objective`` in place of the TD loss (raise if it cannot)."""
+
+    @abstractmethod
+    def soft_q(
+        self, obs: np.ndarray, actions: np.ndarray, next_obs: np.ndarray, temperature: float
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """``Q(s, a)`` and the soft value ``V(s')`` of a batch, without gradients.
+
+        A Q-learner's soft value is ``T logsumexp(Q(s', .) / T)`` at ``temperature`` ``T``; an
+        actor-critic's ``E_a~pi[Q(s', a) - alpha log pi(a|s')]`` at its own ``alpha`` (the
+        critics' mean, ``temperature`` unused).
+        """

@@ -26,19 +26,19 @@ import math
 from dataclasses import dataclass
 from typing import ClassVar
 
+import numpy as np
 import torch
 from torch import nn
 
 from apprentice.config import check_fields
 from apprentice.registry import register
 from apprentice.rl.offpolicy import (
-    Minibatch,
     OffPolicyActorCritic,
     OffPolicyConfig,
     clipped_double_q_target,
     critic_loss,
 )
-from apprentice.rl.replay import polyak
+from apprentice.rl.replay import CriticObjectives, Minibatch, polyak
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -93,6 +93,26 @@ class SAC(OffPolicyActorCritic):
     def alpha(self) -> float:
         """The entropy temperature now."""
         return float(self.log_alpha.detach().exp())
+
+    def fit_critic_with(self, objective: CriticObjectives) -> None:
+        """Fit the twin critics to ``objective.actor_critic_loss`` in place of the soft TD loss."""
+        self.objective = objective.actor_critic_loss
+
+    def soft_values(self, x: torch.Tensor, alpha: torch.Tensor) -> torch.Tensor:
+        """``Q_i(s, a~pi) - alpha log pi(a|s)`` per critic, the actor held fixed: ``(2, batch)``."""
+        with torch.no_grad():
+            a, log_prob = self.actor.sample(x, self.generator)
+        return self.q_values(x, a) - alpha * log_prob
+
+    def soft_q(
+        self, obs: np.ndarray, actions: np.ndarray, next_obs: np.ndarray, temperature: float
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """The critics' mean ``Q(s, a)`` and soft value of ``s'`` (``temperature`` unused)."""
+        actor, alpha = self.actor, self.log_alpha.detach().exp()
+        with torch.no_grad():
+            x, next_x = actor.encode(obs), actor.encode(next_obs)
+            q = self.q_values(x, actor.to_unit(actions)).mean(0)
+            return q, self.soft_values(next_x, alpha).mean(0)
 
     def explore(self, x: torch.Tensor) -> torch.Tensor:
         """A sample of the squashed Gaussian."""

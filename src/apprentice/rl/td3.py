@@ -23,16 +23,14 @@ import torch
 from torch import nn
 
 from apprentice.config import check_fields
-from apprentice.errors import UserError
 from apprentice.registry import register
 from apprentice.rl.offpolicy import (
-    Minibatch,
     OffPolicyActorCritic,
     OffPolicyConfig,
     clipped_double_q_target,
     critic_loss,
 )
-from apprentice.rl.replay import polyak
+from apprentice.rl.replay import Minibatch, polyak
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -93,8 +91,6 @@ class TD3(OffPolicyActorCritic):
             mb.terminated,
             mb.next_x,
         )
-        if self.objective is not None:
-            raise UserError("TD3 has no soft value for a replaced critic objective; use SAC")
         with torch.no_grad():
             mu_next = torch.tanh(self.actor_target(next_x))
             noise = torch.randn(mu_next.shape, generator=self.generator) * cfg.target_policy_noise
