@@ -51,19 +51,19 @@ def test_logits_are_f_minus_log_pi_and_the_absorbing_logit() -> None:
     run = AIRL(demos, AIRLConfig(), seed=0)
     run.learner.setup("CartPole-v1")
     with torch.no_grad():
-        run.z_abs.fill_(-1.5)
+        run.adversary.z_abs.fill_(-1.5)
     rng = np.random.default_rng(0)
     obs = rng.normal(0, 0.1, (4, 4)).astype(np.float32)
     nxt = rng.normal(0, 0.1, (4, 4)).astype(np.float32)
     actions = np.array([0, 1, 1, 0])
     terminated = np.array([False, True, False, False])
-    rows = run._rows(obs, actions, nxt, terminated)
+    rows = run.adversary.rows(obs, actions, nxt, terminated)
     # one absorbing row follows the terminated transition, weighted 1 / (1 - gamma)
     assert rows["absorbing"].tolist() == [False] * 4 + [True]
     assert rows["weight"].tolist() == pytest.approx([1, 1, 1, 1, 1 / (1 - run.gamma)])
-    g, h = run.nets.g, run.nets.h
+    g, h = run.adversary.nets.g, run.adversary.nets.h
     with torch.no_grad():
-        z = run.logits(rows)
+        z = run.adversary.logits(rows)
         gamma = run.gamma
         expected_f = g(obs) + gamma * torch.tensor([1.0, 0.0, 1.0, 1.0]) * h(nxt) - h(obs)
         log_pi = run.learner.policy.log_prob(obs, actions)
@@ -71,7 +71,7 @@ def test_logits_are_f_minus_log_pi_and_the_absorbing_logit() -> None:
     assert float(z[4]) == pytest.approx(-1.5)
     # the generator's reward (positive form) is measured from the absorbing state's
     with torch.no_grad():
-        r = run._rewards({k: v[:4] for k, v in rows.items()})
+        r = run.adversary.rewards({k: v[:4] for k, v in rows.items()})
     softplus = torch.nn.functional.softplus
     assert r.tolist() == pytest.approx(
         (softplus(expected_f - log_pi) - softplus(torch.tensor(-1.5))).tolist(), abs=1e-6
@@ -93,15 +93,15 @@ def test_absorbing_logit_learns_whether_ending_looks_like_the_expert() -> None:
     run = AIRL(ends, AIRLConfig(disc_updates=20), seed=0)
     run.learner.setup("CartPole-v1")
     run.reward(obs, actions, obs, terminated)
-    assert float(run.z_abs.detach()) < -1.0  # ending is the learner's, not the expert's
-    assert run.reward_offset() < 0.5
+    assert float(run.adversary.z_abs.detach()) < -1.0  # ending is the learner's, not the expert's
+    assert run.adversary.reward_offset() < 0.5
 
 
 def test_state_action_reward_and_no_absorbing_state() -> None:
     demos = _demos(scripted_expert("cartpole"))
     run = AIRL(demos, AIRLConfig(state_only=False, absorbing=False), seed=0)
-    assert run.nets.g.reads == "state-action" and run.nets.h.reads == "state"
-    rows = run._rows(
+    assert run.adversary.nets.g.reads == "state-action" and run.adversary.nets.h.reads == "state"
+    rows = run.adversary.rows(
         np.zeros((3, 4), np.float32),
         np.zeros(3, int),
         np.zeros((3, 4), np.float32),

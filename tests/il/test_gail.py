@@ -46,15 +46,18 @@ def test_reward_trains_the_discriminator_then_rewards_in_the_chosen_form() -> No
     rng = np.random.default_rng(0)
     obs = rng.normal(0, 0.5, (300, 4)).astype(np.float32)
     actions = rng.integers(0, 2, 300)
-    before = {k: v.clone() for k, v in run.discriminator.state_dict().items()}
+    before = {k: v.clone() for k, v in run.adversary.network.state_dict().items()}
     rewards = run.reward(obs, actions, obs, np.zeros(300, bool))
     assert rewards.shape == (300,)
-    assert (rewards + run.reward_offset() >= 0).all()  # softplus, measured from z_abs
+    assert (rewards + run.adversary.reward_offset() >= 0).all()  # softplus, measured from z_abs
     changed = [
-        k for k, v in run.discriminator.state_dict().items() if not torch.equal(v, before[k])
+        k for k, v in run.adversary.network.state_dict().items() if not torch.equal(v, before[k])
     ]
     assert any("head" in k for k in changed)
-    assert run.metrics["disc_expert_accuracy"] > 0.5 and run.metrics["disc_learner_accuracy"] > 0.5
+    assert (
+        run.adversary.metrics["disc_expert_accuracy"] > 0.5
+        and run.adversary.metrics["disc_learner_accuracy"] > 0.5
+    )
     flat = demos.transitions()
     expert_reward = run.reward(flat.obs, flat.actions, flat.next_obs, flat.terminated)
     assert expert_reward.mean() > rewards.mean()  # the expert's own pairs look like the expert
@@ -107,9 +110,12 @@ def test_bc_warm_start_clones_the_expert_before_adversarial_training() -> None:
 def test_state_only_discriminates_transitions() -> None:
     demos = _demos(scripted_expert("cartpole"))
     run = GAIL(demos, GAILConfig(state_only=True, replay_size=500), seed=0)
-    assert run._inputs(run._expert).shape == (demos.n_steps, 8)  # (s, s'): two observations
+    assert run.adversary.inputs(run.adversary.expert).shape == (
+        demos.n_steps,
+        8,
+    )  # (s, s'): two observations
     run.learn("CartPole-v1", 2048, progress=False)
-    assert run._replay is not None and len(run._replay["obs"]) == 500
+    assert run.adversary.replay is not None and len(run.adversary.replay["obs"]) == 500
 
 
 def test_image_discriminator_trains_its_cnn_trunk() -> None:
@@ -125,12 +131,14 @@ def test_image_discriminator_trains_its_cnn_trunk() -> None:
         [traj], observation_space=obs_space, action_space=spaces.Discrete(3)
     )
     run = GAIL(demos, GAILConfig(disc_updates=3, disc_batch_size=8), seed=0)
-    trunk = {k: v.clone() for k, v in run.discriminator.trunk.state_dict().items()}
+    trunk = {k: v.clone() for k, v in run.adversary.network.trunk.state_dict().items()}
     learner_frames = rng.integers(0, 255, (10, 40, 80, 3), dtype=np.uint8)
     rewards = run.reward(learner_frames, rng.integers(0, 3, 10), learner_frames, np.zeros(10, bool))
     assert rewards.shape == (10,)
     changed = [
-        k for k, v in run.discriminator.trunk.state_dict().items() if not torch.equal(v, trunk[k])
+        k
+        for k, v in run.adversary.network.trunk.state_dict().items()
+        if not torch.equal(v, trunk[k])
     ]
     assert changed  # the CNN learns, not only the MLP head on frozen features
 

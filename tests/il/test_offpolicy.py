@@ -165,28 +165,28 @@ def test_dac_rewards_are_the_current_logits_minus_the_absorbing_states(form: str
     demos = _demos()
     run = DAC(demos, DACConfig(disc_ratio=1.0, reward=form), learner=_dqn())
     run.setup("CartPole-v1")
-    batch = run.learner.collect(run.score)
+    batch = run.learner.collect(run.adversary.score)
     adv = run.adversary
     with torch.no_grad():
-        z = adv.discriminator(batch.obs, batch.actions)
+        z = adv.network(batch.obs, batch.actions)
     # -log(1 - sigmoid(z)) = softplus(z); log D - log(1 - D) = z
     by_hand = torch.nn.functional.softplus if form == "positive" else (lambda x: x)
     np.testing.assert_allclose(
-        run.score(batch.obs, batch.actions, batch.next_obs, batch.terminated),
+        run.adversary.score(batch.obs, batch.actions, batch.next_obs, batch.terminated),
         (by_hand(z) - by_hand(adv.z_abs.detach())).numpy(),
         rtol=1e-5,
     )
-    before = run.score(batch.obs, batch.actions, batch.next_obs, batch.terminated)
+    before = run.adversary.score(batch.obs, batch.actions, batch.next_obs, batch.terminated)
     run.after_update(run.learner, {})  # the discriminator trains on the replay
     assert run.disc_steps == run.learner.env_steps  # disc_ratio 1
-    mb = run.learner.replay.sample(16, torch.Generator().manual_seed(0), run.score)  # type: ignore[attr-defined]
-    again = run.learner.replay.sample(16, torch.Generator().manual_seed(0))  # type: ignore[attr-defined]
+    mb = run.learner.replay.sample(16, torch.Generator().manual_seed(0), run.adversary.score)
+    again = run.learner.replay.sample(16, torch.Generator().manual_seed(0))
     np.testing.assert_allclose(
         mb["rewards"],
-        run.score(again["obs"], again["actions"], again["next_obs"], again["terminated"]),
+        run.adversary.score(again["obs"], again["actions"], again["next_obs"], again["terminated"]),
     )
     assert not np.allclose(
-        before, run.score(batch.obs, batch.actions, batch.next_obs, batch.terminated)
+        before, run.adversary.score(batch.obs, batch.actions, batch.next_obs, batch.terminated)
     )
 
 

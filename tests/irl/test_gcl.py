@@ -92,7 +92,7 @@ def test_bad_inputs_are_user_errors() -> None:
 def test_the_loss_weights_generator_rows_by_their_sampler_and_demos_by_the_current_policy() -> None:
     demos = _demos()
     run = GCL(demos, GCLConfig(replay_size=100), seed=0)
-    assert run.reward_net.reads == "state"  # the default: a reward of the state
+    assert run.adversary.network.reads == "state"  # the default: a reward of the state
     run.learner.setup("CartPole-v1")
     policy = run.learner.policy
     rng = np.random.default_rng(0)
@@ -102,7 +102,7 @@ def test_the_loss_weights_generator_rows_by_their_sampler_and_demos_by_the_curre
     with torch.no_grad():
         sampler_log_pi = policy.log_prob(obs, actions)  # type: ignore[attr-defined]
     run.reward(obs, actions, obs, terminated)
-    rows = run._replay
+    rows = run.adversary.replay
     assert rows is not None
     # one absorbing row after the terminated step, whose density is 1
     assert rows["absorbing"].tolist() == [False] * 6 + [True]
@@ -112,15 +112,17 @@ def test_the_loss_weights_generator_rows_by_their_sampler_and_demos_by_the_curre
         for p in run.learner.policy.module.parameters():  # type: ignore[attr-defined]
             p.add_(0.5)
     run.reward(obs[:1], actions[:1], obs[:1], terminated[:1])
-    assert run._replay is not None
-    assert run._replay["log_q"][:6].tolist() == pytest.approx(rows["log_q"][:6].tolist())
+    assert run.adversary.replay is not None
+    assert run.adversary.replay["log_q"][:6].tolist() == pytest.approx(rows["log_q"][:6].tolist())
     # the loss: demonstrations weighted by the current policy, in the background too
-    expert = {k: v[:3] for k, v in run._expert.items()}
+    expert = {k: v[:3] for k, v in run.adversary.expert.items()}
     learner = {k: v[:7] for k, v in rows.items()}
-    loss, metrics = run._loss(expert, learner)
+    loss, metrics = run.adversary.loss(expert, learner)
     with torch.no_grad():
-        r_demo = run.reward_net(expert["obs"])
-        r_gen = torch.cat([run.reward_net(learner["obs"][:6]), run.z_abs.reshape(1)])
+        r_demo = run.adversary.network(expert["obs"])
+        r_gen = torch.cat(
+            [run.adversary.network(learner["obs"][:6]), run.adversary.z_abs.reshape(1)]
+        )
         demo_log_q = run.learner.policy.log_prob(expert["obs"], expert["actions"])  # type: ignore[attr-defined]
     weights = torch.cat([r_demo - demo_log_q, r_gen - learner["log_q"]]).exp()
     expected = -r_demo.mean() + torch.log(weights.mean())
@@ -183,7 +185,7 @@ def test_same_seed_same_run() -> None:
 
 def test_state_action_reward_and_continuous_actions() -> None:
     run = GCL(_demos(), GCLConfig(state_only=False), seed=0)
-    assert run.reward_net.reads == "state-action"
+    assert run.adversary.network.reads == "state-action"
     env = gym.make_vec("Pendulum-v1", num_envs=1)
     demos = Dataset.from_trajectories(
         collect(scripted_expert("pendulum"), env, n_episodes=1, seed=0, deterministic=True), env=env

@@ -9,9 +9,12 @@ rollouts' transitions: the Duckietown thesis's replay buffer), then is rewarded 
 the causal-entropy weight lambda (``entropy_weight`` overrides the learner's ``ent_coef``). With
 ``bc``, the policy is first cloned from the demonstrations (the Duckietown thesis's warm start).
 
-:class:`Adversarial` holds that loop; :class:`~apprentice.il.gail.GAIL` and
-:class:`~apprentice.il.airl.AIRL` say what the discriminator reads and how it scores a
-transition. Episodes may have any length; terminated and truncated stay apart.
+:class:`Adversarial` holds that loop; the discriminator is a component of its own
+(:class:`~apprentice.rewards.adversary.Adversary`: networks, loss, a public step), which
+:class:`~apprentice.il.gail.GAIL`, :class:`~apprentice.il.airl.AIRL` and
+:class:`~apprentice.irl.gcl.GCL` each build (what it reads, how it scores a transition) and
+which any of them may be given instead. Episodes may have any length; terminated and truncated
+stay apart.
 
 **Episode ends** (``absorbing``, on by default). A reward that is never negative (``positive``)
 teaches the generator to make episodes long, one never positive (``negative``) to make them short:
@@ -46,25 +49,16 @@ from apprentice.errors import UserError
 from apprentice.il.bc import BCConfig, check_bc, warm_start
 from apprentice.nn.networks import check_network_fields
 from apprentice.nn.policy import Policy
+from apprentice.nn.torch_policy import TorchPolicy
 from apprentice.registry import Algorithm, Kind, Task, Trained, register
-from apprentice.rewards.discriminator import (
-    REWARD_FORMS,
-    Discriminator,
-    discriminator_loss,
-    reward_from_logits,
-)
+from apprentice.rewards.adversary import Adversary, demo_network, distinct_observations, take_rows
+from apprentice.rewards.discriminator import REWARD_FORMS, Discriminator
 from apprentice.rewards.learned import LearnedReward
 from apprentice.rl.common import check_spaces
 from apprentice.rl.learner import Callback, Learner
 
-REPLAY_BYTES = 1 << 30
-"""At most this many bytes of generator rows in the discriminator's replay (images)."""
 DEFAULT_STEPS = 300_000
 """Generator env steps of a run when none are given."""
-
-Rows = dict[str, torch.Tensor]
-"""A batch of transitions as the discriminator reads them: tensors with one row per transition
-with ``absorbing`` flags and ``weight``, in proportion to which the discriminator draws rows."""
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -175,33 +169,6 @@ def checked_config(run: Any, config: Any, demos: Dataset) -> Any:
     return config
 
 
-def distinct_observations(demos: Dataset) -> np.ndarray:
-    """The demonstrations' observations, each distinct one once: what they are standardised by.
-
-    An episode that sits in an absorbing state until its time limit (a fixed-horizon task's,
-    :mod:`apprentice.envs.fixed_horizon`) repeats one observation hundreds of times; counted
-    every time, it would shrink the statistics to that state and push every other state
-    against the clip. Observations that never repeat (most tasks') are all kept, in order.
-    """
-    obs = demos.transitions().obs
-    flat = obs.reshape(len(obs), -1)
-    _, first = np.unique(flat, axis=0, return_index=True)
-    return obs[np.sort(first)]
-
-
-def _take(rows: Rows, index: torch.Tensor | slice) -> Rows:
-    return {k: v[index] for k, v in rows.items()}
-
-
-def _cat(a: Rows, b: Rows | None = None) -> Rows:
-    return a if b is None else {k: torch.cat([v, b[k]]) for k, v in a.items()}
-
-
-def _sample(rows: Rows, n: int, generator: torch.Generator) -> torch.Tensor:
-    """``n`` row indices drawn with replacement, in proportion to ``rows["weight"]``."""
-    return torch.multinomial(rows["weight"], n, replacement=True, generator=generator)
-
-
 def build_generator(
     config: AdversarialConfig,
     seed: int,
@@ -257,6 +224,7 @@ class Adversarial(ABC):
         config: AdversarialConfig | None = None,
         *,
         learner: Learner | None = None,
+        adversary: Adversary | None = None,
         seed: int = 0,
     ) -> None:
         checked: AdversarialConfig = checked_config(self, config, demos)
@@ -276,97 +244,57 @@ class Adversarial(ABC):
                 learner.config, ent_coef=self.config.entropy_weight
             )
         self.gamma = float(getattr(self.learner.config, "gamma", 0.99))
-        self.module = self._build()
-        """The discriminator's networks."""
-        self.z_abs = torch.nn.Parameter(torch.zeros(()))
-        """The absorbing state's logit."""
-        flat = demos.transitions()
-        with torch.no_grad():
-            self._expert = self._rows(flat.obs, flat.actions, flat.next_obs, flat.terminated)
-        groups: list[dict[str, Any]] = [
-            {"params": list(self.module.parameters())},
-            {"params": [self.z_abs], "lr": self.config.absorbing_learning_rate},
-        ]
-        self._optimizer = torch.optim.Adam(groups, self.config.disc_learning_rate)
-        self._generator = torch.Generator().manual_seed(seed)
-        self._replay: Rows | None = None
-        self._capacity = self._seen = 0
+        self.adversary = adversary if adversary is not None else self.build_adversary()
+        """The discriminator (its networks, the absorbing state's logit, its optimizer)."""
         self.start_policy: Policy | None = None
         """The BC warm start's policy, as it was before adversarial training (with ``bc``)."""
-        self.metrics: dict[str, float] = {}
-        """The last discriminator update's loss and accuracies."""
 
     # -- what GAIL and AIRL each define ---------------------------------------------------
     @abstractmethod
-    def _build(self) -> torch.nn.Module:
-        """Build the discriminator's networks (normalised by the demonstrations); return them."""
-
-    def _network(self, reads: str, seed: int) -> Discriminator:
-        """A discriminator network of the config's shape, normalised by the demonstrations."""
-        cfg, meta = self.config, self.demos.metadata
-        net = Discriminator(
-            meta.observation_space,
-            meta.action_space,
-            reads=reads,
-            hidden_sizes=cfg.hidden_sizes,
-            activation=cfg.activation,
-            seed=seed,
-        )
-        if cfg.normalize_obs:
-            net.set_normalization(distinct_observations(self.demos))
-        return net
-
-    def _encode(
-        self, obs: np.ndarray, actions: np.ndarray, next_obs: np.ndarray, terminated: np.ndarray
-    ) -> Rows:
-        """Transitions as tensor rows, raw (so that an image network's CNN learns through them)."""
-        return {
-            "obs": torch.from_numpy(np.array(obs)),
-            "actions": torch.from_numpy(np.array(actions)),
-            "next_obs": torch.from_numpy(np.array(next_obs)),
-            "terminated": torch.from_numpy(np.asarray(terminated, dtype=np.float32)),
-        }
-
-    @abstractmethod
-    def _logits(self, rows: Rows) -> torch.Tensor:
-        """Logits of transition rows (the absorbing state's rows are replaced by ``z_abs``)."""
+    def build_adversary(self) -> Adversary:
+        """The algorithm's discriminator, built from its config and the demonstrations."""
 
     @abstractmethod
     def learned_reward(self) -> LearnedReward:
         """A snapshot of the reward learned so far, to save or to train another learner with."""
 
-    def _penalty(self, expert: Rows, learner: Rows) -> torch.Tensor | float:
-        """A regulariser added to the discriminator's loss (none by default)."""
-        return 0.0
+    def network(self, reads: str, seed: int) -> Discriminator:
+        """A discriminator network of the config's shape, standardised by the demonstrations."""
+        cfg = self.config
+        return demo_network(
+            self.demos,
+            reads,
+            hidden_sizes=cfg.hidden_sizes,
+            activation=cfg.activation,
+            normalize_obs=cfg.normalize_obs,
+            seed=seed,
+        )
 
-    def _rows(
-        self, obs: np.ndarray, actions: np.ndarray, next_obs: np.ndarray, terminated: np.ndarray
-    ) -> Rows:
-        """:meth:`_encode`'s rows, then one absorbing-state row per terminated transition."""
-        term = np.asarray(terminated, dtype=bool)
-        rows = self._encode(obs, actions, next_obs, term)
-        rows["absorbing"] = torch.zeros(len(term), dtype=torch.bool)
-        rows["weight"] = torch.ones(len(term))
-        if self.config.absorbing and term.any():
-            ends = torch.from_numpy(np.flatnonzero(term))
-            after = {k: v[ends] for k, v in rows.items()}  # placeholders: only the flag is read
-            after["absorbing"] = torch.ones(len(ends), dtype=torch.bool)
-            after["weight"] = torch.full((len(ends),), 1 / (1 - self.gamma))
-            rows = {k: torch.cat([v, after[k]]) for k, v in rows.items()}
-        return rows
+    def adversary_settings(self) -> dict[str, Any]:
+        """The :class:`~apprentice.rewards.adversary.Adversary` settings of the config."""
+        cfg = self.config
+        return {
+            "gamma": self.gamma,
+            "reward": cfg.reward,
+            "batch_size": cfg.disc_batch_size,
+            "learning_rate": cfg.disc_learning_rate,
+            "absorbing": cfg.absorbing,
+            "absorbing_learning_rate": cfg.absorbing_learning_rate,
+            "replay_size": cfg.replay_size,
+            "replay_fraction": cfg.replay_fraction,
+            "seed": self.seed,
+        }
 
-    def logits(self, rows: Rows) -> torch.Tensor:
-        """Discriminator logits ``z`` of ``rows`` (``D = sigmoid(z)``: the row is the expert's)."""
-        z = self._logits(rows)
-        return torch.where(rows["absorbing"], self.z_abs.expand_as(z), z)
-
-    def reward_offset(self) -> float:
-        """``form(z_abs)``: the absorbing state's reward, which every reward is measured from."""
-        return float(reward_from_logits(self.z_abs.detach(), self.config.reward))
-
-    def _rewards(self, rows: Rows) -> torch.Tensor:
-        """The generator's rewards for the rollout's ``rows``."""
-        return reward_from_logits(self.logits(rows), self.config.reward) - self.reward_offset()
+    def policy_log_prob(self, obs: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+        """``log pi(a|s)`` under the generator's current policy (AIRL's and GCL's discriminators)."""
+        policy = self.learner.policy
+        if not isinstance(policy, TorchPolicy):
+            raise UserError(
+                f"{type(self).__name__} needs a torch policy's log-probabilities, not "
+                f"{type(policy).__name__}"
+            )
+        with torch.no_grad():
+            return policy.log_prob(obs, actions)
 
     # -- the loop ---------------------------------------------------------------------------
     def reward(
@@ -376,79 +304,13 @@ class Adversarial(ABC):
 
         Trains the discriminator on these (the rollout's) transitions first, then rewards them.
         """
-        cfg = self.config
+        adv = self.adversary
         with torch.no_grad():
-            rows = self._rows(obs, actions, next_obs, terminated)
-        self.module.train()
-        with torch.enable_grad():
-            for _ in range(cfg.disc_updates):
-                self._step(rows, self._replay)
-        self.module.eval()
-        if cfg.replay_size:
-            self._remember(rows)
+            rows = adv.rows(obs, actions, next_obs, terminated)
+        adv.train_on(rows, self.config.disc_updates)
         with torch.no_grad():
-            rewards = self._rewards(_take(rows, slice(0, len(obs))))
+            rewards = adv.rewards(take_rows(rows, slice(0, len(obs))))
         return rewards.numpy()
-
-    def _remember(self, rows: Rows) -> None:
-        """Keep ``rows`` in the replay, a uniform sample of every generator row seen so far.
-
-        Reservoir sampling (Vitter's algorithm R): once the replay is full, the ``i``-th row
-        seen replaces a random one with probability ``capacity / i``. A replay of the latest
-        rows only forgets the states the learner stopped visiting (a fixed-horizon CartPole
-        learner that keeps the pole up for 65k steps leaves no fallen pole in it), and the
-        discriminator then rewards them again.
-        """
-        n = len(rows["weight"])
-        if self._replay is None:
-            capacity = self._replay_limit(rows)
-            self._replay = {k: v[:0].clone() for k, v in rows.items()}
-            self._capacity, self._seen = capacity, 0
-        held = len(self._replay["weight"])
-        fill = min(n, self._capacity - held)
-        if fill:
-            self._replay = _cat(self._replay, _take(rows, slice(0, fill)))
-        if fill < n:
-            seen = self._seen + fill + torch.arange(1, n - fill + 1, dtype=torch.float64)
-            draw = (
-                torch.rand(n - fill, generator=self._generator, dtype=torch.float64) * seen
-            ).long()
-            keep = draw < self._capacity
-            slots, new = draw[keep], torch.arange(fill, n)[keep]
-            for k, v in self._replay.items():
-                v[slots] = rows[k][new]
-        self._seen += n
-
-    def _replay_limit(self, rows: Rows) -> int:
-        """Rows the replay keeps: ``replay_size``, fewer where they would pass :data:`REPLAY_BYTES`."""
-        row_bytes = sum(v[:1].numel() * v.element_size() for v in rows.values())
-        return max(1, min(self.config.replay_size, REPLAY_BYTES // max(1, row_bytes)))
-
-    def _step(self, current: Rows, replay: Rows | None = None) -> None:
-        """One discriminator step: expert rows against ``current`` and ``replay`` rows.
-
-        ``replay_fraction`` of the learner's rows come from ``replay`` (when it holds any).
-        """
-        cfg, g = self.config, self._generator
-        n = cfg.disc_batch_size
-        expert = _take(self._expert, _sample(self._expert, n, g))
-        n_old = 0 if replay is None else round(cfg.replay_fraction * n)
-        parts = [(current, n - n_old), (replay, n_old)]
-        learner = _cat(*[_take(r, _sample(r, k, g)) for r, k in parts if r is not None and k])
-        loss, self.metrics = self._loss(expert, learner)
-        self._optimizer.zero_grad(set_to_none=True)
-        loss.backward()  # type: ignore[no-untyped-call]
-        self._optimizer.step()
-
-    def _loss(self, expert: Rows, learner: Rows) -> tuple[torch.Tensor, dict[str, float]]:
-        """The discriminator's loss on a minibatch of each, and its metrics (see the module docs)."""
-        expert_z, learner_z = self.logits(expert), self.logits(learner)
-        loss = discriminator_loss(expert_z, learner_z) + self._penalty(expert, learner)
-        return loss, {
-            "disc_loss": float(loss.detach()),
-            "disc_expert_accuracy": float((expert_z > 0).float().mean()),
-            "disc_learner_accuracy": float((learner_z < 0).float().mean()),
-        }
 
     def learn(
         self,
@@ -481,7 +343,7 @@ class Adversarial(ABC):
             self.start_policy = learner.policy.copy()  # type: ignore[attr-defined]
 
         def with_disc_metrics(lrn: Learner, metrics: dict[str, float]) -> bool | None:
-            metrics.update(self.metrics)
+            metrics.update(self.adversary.metrics)
             return None if callback is None else callback(lrn, metrics)
 
         return learner.learn(

@@ -23,20 +23,16 @@ For Box actions, ``log pi`` is read at the actions the env received (clipped to 
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import ClassVar
+from typing import Any, ClassVar
 
 import torch
 from torch import nn
 
-from apprentice.errors import UserError
-from apprentice.il.adversarial import (
-    Adversarial,
-    AdversarialConfig,
-    Rows,
-    register_adversarial,
-)
-from apprentice.nn.torch_policy import TorchPolicy
+from apprentice.data.dataset import Dataset
+from apprentice.il.adversarial import Adversarial, AdversarialConfig, register_adversarial
+from apprentice.rewards.adversary import Adversary, Rows
 from apprentice.rewards.discriminator import Discriminator
 from apprentice.rewards.learned import LearnedReward
 
@@ -63,16 +59,29 @@ class AIRLNets(nn.Module):
         self.g, self.h = g, h
 
 
-class AIRL(Adversarial):
-    """Adversarial inverse RL on ``demos`` (see the module docs and :class:`Adversarial`)."""
+class AIRLDiscriminator(Adversary):
+    """AIRL's discriminator: ``f(s, a, s') - log pi(a|s)`` with ``f = g + gamma h(s') - h(s)``.
 
-    config_class = AIRLConfig
-    config: AIRLConfig
+    Args:
+        g: the reward network (``g(s)`` or ``g(s, a)``).
+        h: the shaping potential ``h(s)``.
+        demos: the demonstrations.
+        log_prob: ``log pi(a|s)`` of a batch under the generator's current policy.
+        **settings: the :class:`~apprentice.rewards.adversary.Adversary`'s.
+    """
 
-    def _build(self) -> nn.Module:
-        reads = "state" if self.config.state_only else "state-action"
-        self.nets = AIRLNets(self._network(reads, self.seed), self._network("state", self.seed + 1))
-        return self.nets
+    def __init__(
+        self,
+        g: Discriminator,
+        h: Discriminator,
+        demos: Dataset,
+        *,
+        log_prob: Callable[[torch.Tensor, torch.Tensor], torch.Tensor],
+        **settings: Any,
+    ) -> None:
+        self.nets = AIRLNets(g, h)
+        self.log_prob = log_prob
+        super().__init__(self.nets, demos, **settings)
 
     def f(self, rows: Rows) -> torch.Tensor:
         """``g(s[, a]) + gamma (1 - terminated) h(s') - h(s)`` of each row."""
@@ -82,21 +91,34 @@ class AIRL(Adversarial):
         out: torch.Tensor = g + self.gamma * (1 - rows["terminated"]) * h_next - h
         return out
 
-    def _logits(self, rows: Rows) -> torch.Tensor:
+    def raw_logits(self, rows: Rows) -> torch.Tensor:
         """``f - log pi(a|s)`` of each row."""
-        policy = self.learner.policy
-        if not isinstance(policy, TorchPolicy):
-            raise UserError(
-                f"AIRL needs a torch policy's log-probabilities, not {type(policy).__name__}"
-            )
-        with torch.no_grad():
-            log_pi = policy.log_prob(rows["obs"], rows["actions"])
-        return self.f(rows) - log_pi
+        return self.f(rows) - self.log_prob(rows["obs"], rows["actions"])
+
+
+class AIRL(Adversarial):
+    """Adversarial inverse RL on ``demos`` (see the module docs and :class:`Adversarial`)."""
+
+    config_class = AIRLConfig
+    config: AIRLConfig
+    adversary: AIRLDiscriminator
+
+    def build_adversary(self) -> AIRLDiscriminator:
+        """An :class:`AIRLDiscriminator` of the config's shape, reading the generator's policy."""
+        reads = "state" if self.config.state_only else "state-action"
+        return AIRLDiscriminator(
+            self.network(reads, self.seed),
+            self.network("state", self.seed + 1),
+            self.demos,
+            log_prob=self.policy_log_prob,
+            **self.adversary_settings(),
+        )
 
     def learned_reward(self) -> LearnedReward:
         """``g - z_abs``: the reward, measured from the absorbing state's."""
+        adv = self.adversary
         return LearnedReward(
-            self.nets.g, form="logit", offset=float(self.z_abs.detach()), source=self.config.algo
+            adv.nets.g, form="logit", offset=float(adv.z_abs.detach()), source=self.config.algo
         )
 
 

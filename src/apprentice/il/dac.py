@@ -1,7 +1,7 @@
 """DAC (Kostrikov et al. 2019, "Discriminator-Actor-Critic"): adversarial imitation, off-policy.
 
-GAIL's discriminator (:class:`~apprentice.il.gail.GAIL`: ``z(s, a)``, the absorbing state after
-each episode's end, the gradient penalty) rewards an off-policy learner: SAC or TD3 for Box
+GAIL's discriminator (:class:`~apprentice.il.gail.GAILDiscriminator`: ``z(s, a)``, the absorbing
+state after each episode's end, the gradient penalty) rewards an off-policy learner: SAC or TD3 for Box
 actions, DQN for Discrete ones (``generator=auto`` takes SAC or DQN). What changes with the
 learner:
 
@@ -30,37 +30,21 @@ import math
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
-import numpy as np
 import torch
 
 from apprentice.config import check_fields
 from apprentice.data.dataset import Dataset
 from apprentice.errors import UserError
-from apprentice.il.adversarial import _take
-from apprentice.il.gail import GAIL, GAILConfig
+from apprentice.il.gail import GAILDiscriminator
 from apprentice.il.offpolicy import OffPolicyImitation, OffPolicyImitationConfig, register_offpolicy
+from apprentice.nn.networks import check_network_fields
+from apprentice.rewards.adversary import demo_network
 from apprentice.rewards.discriminator import REWARD_FORMS
 from apprentice.rewards.learned import LearnedReward
 from apprentice.rl.common import RewardFn
 from apprentice.rl.learner import (
     Learner,
-    generator_tensor,
-    load_optimizer_tensors,
-    optimizer_tensors,
 )
-
-_SHARED = (
-    "reward",
-    "disc_batch_size",
-    "disc_learning_rate",
-    "hidden_sizes",
-    "activation",
-    "normalize_obs",
-    "absorbing",
-    "absorbing_learning_rate",
-    "gradient_penalty",
-)
-"""The fields DAC hands to its GAIL discriminator."""
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -98,16 +82,21 @@ class DACConfig(OffPolicyImitationConfig):
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        check_fields(self, positive=("disc_ratio",))
+        check_network_fields(self)
+        check_fields(
+            self,
+            positive=(
+                "disc_ratio",
+                "disc_batch_size",
+                "disc_learning_rate",
+                "absorbing_learning_rate",
+            ),
+            nonnegative=("gradient_penalty",),
+        )
         if self.reward not in REWARD_FORMS:
             raise UserError(
                 f"DACConfig.reward: {self.reward!r} is not one of {', '.join(REWARD_FORMS)}"
             )
-        self.discriminator()  # GAIL's checks of the shared fields
-
-    def discriminator(self) -> GAILConfig:
-        """The GAIL settings of the discriminator."""
-        return GAILConfig(**{name: getattr(self, name) for name in _SHARED})
 
 
 class DAC(OffPolicyImitation):
@@ -123,75 +112,70 @@ class DAC(OffPolicyImitation):
         config: OffPolicyImitationConfig | None = None,
         *,
         learner: Learner | None = None,
+        adversary: GAILDiscriminator | None = None,
         seed: int = 0,
     ) -> None:
         super().__init__(demos, config, learner=learner, seed=seed)
-        self.adversary = GAIL(demos, self.config.discriminator(), learner=self.learner, seed=seed)
-        """The discriminator, its absorbing state and its optimizer (GAIL's)."""
+        cfg = self.config
+        self.adversary = adversary or GAILDiscriminator(
+            demo_network(
+                demos,
+                "state-action",
+                hidden_sizes=cfg.hidden_sizes,
+                activation=cfg.activation,
+                normalize_obs=cfg.normalize_obs,
+                seed=seed,
+            ),
+            demos,
+            gradient_penalty=cfg.gradient_penalty,
+            gamma=float(self.learner.config.gamma),
+            reward=cfg.reward,
+            batch_size=cfg.disc_batch_size,
+            learning_rate=cfg.disc_learning_rate,
+            absorbing=cfg.absorbing,
+            absorbing_learning_rate=cfg.absorbing_learning_rate,
+            seed=seed,
+        )
+        """The discriminator, its absorbing state and its optimizer."""
         self.disc_steps = 0
         """Discriminator steps taken."""
 
     def install(self) -> None:
         """Nothing: the learner replays its own buffer, relabelled by :meth:`reward_fn`."""
 
-    def score(
-        self, obs: np.ndarray, actions: np.ndarray, next_obs: np.ndarray, terminated: np.ndarray
-    ) -> np.ndarray:
-        """The current discriminator's rewards of a batch, ``form(z) - form(z_abs)``."""
-        adv = self.adversary
-        with torch.no_grad():
-            rows = adv._rows(obs, actions, next_obs, np.zeros(len(obs), bool))
-            out: np.ndarray = adv._rewards(_take(rows, slice(0, len(obs)))).numpy()
-        return out
-
     def reward_fn(self) -> RewardFn:
-        """:meth:`score`."""
-        return self.score
+        """The current discriminator's rewards of a batch, ``form(z) - form(z_abs)``."""
+        return self.adversary.score
 
     def after_update(self, learner: Learner, metrics: dict[str, float]) -> None:
         """The discriminator steps ``disc_ratio`` owes, on replayed against demonstrated rows."""
         adv, cfg = self.adversary, self.config
         due = math.floor(cfg.disc_ratio * learner.env_steps + 1e-9) - self.disc_steps
-        buffer = learner.buffer  # type: ignore[attr-defined]
+        buffer = self.learner.buffer
         if due <= 0 or buffer.size == 0:
             return
         adv.module.train()
         with torch.enable_grad():
             for _ in range(due):
-                mb = buffer.sample(cfg.disc_batch_size, adv._generator)
+                mb = buffer.sample(cfg.disc_batch_size, adv.generator)
                 with torch.no_grad():
-                    rows = adv._rows(mb["obs"], mb["actions"], mb["next_obs"], mb["terminated"])
-                adv._step(rows)
+                    rows = adv.rows(mb["obs"], mb["actions"], mb["next_obs"], mb["terminated"])
+                adv.step(rows)
         adv.module.eval()
         self.disc_steps += due
         metrics.update(adv.metrics)
 
     def learned_reward(self) -> LearnedReward:
         """The discriminator's reward, measured from the absorbing state's (as GAIL's)."""
-        adv = self.adversary
-        return LearnedReward(
-            adv.discriminator, form=adv.config.reward, offset=adv.reward_offset(), source=self.name
-        )
+        return self.adversary.learned_reward(self.name)
 
     def extra_state(self) -> tuple[dict[str, torch.Tensor], dict[str, Any]]:
         """The discriminator, its absorbing logit, optimizer and generator; the step count."""
-        adv = self.adversary
-        tensors = {f"disc.{k}": v for k, v in adv.module.state_dict().items()}
-        tensors["z_abs"] = adv.z_abs.detach().clone()
-        tensors.update(optimizer_tensors(adv._optimizer, "disc_optimizer"))
-        tensors["generator.disc"] = generator_tensor(adv._generator)
-        return tensors, {"disc_steps": self.disc_steps}
+        return self.adversary.state_tensors(), {"disc_steps": self.disc_steps}
 
     def load_extra_state(self, tensors: dict[str, torch.Tensor], state: dict[str, Any]) -> None:
         """Restore :meth:`extra_state`."""
-        adv = self.adversary
-        adv.module.load_state_dict(
-            {k[len("disc.") :]: v for k, v in tensors.items() if k.startswith("disc.")}
-        )
-        with torch.no_grad():
-            adv.z_abs.copy_(tensors["z_abs"])
-        load_optimizer_tensors(adv._optimizer, tensors, "disc_optimizer")
-        adv._generator.set_state(tensors["generator.disc"])
+        self.adversary.load_state_tensors(tensors)
         self.disc_steps = int(state["disc_steps"])
 
 

@@ -10,19 +10,16 @@ reward form, ``positive`` = ``-log(1 - D)``, is the one the GAIL paper writes as
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import ClassVar
+from typing import Any, ClassVar
 
 import torch
 
 from apprentice.config import check_fields
-from apprentice.il.adversarial import (
-    Adversarial,
-    AdversarialConfig,
-    Rows,
-    register_adversarial,
-)
+from apprentice.data.dataset import Dataset
+from apprentice.il.adversarial import Adversarial, AdversarialConfig, register_adversarial
 from apprentice.il.bc import IMAGE_PRESET
-from apprentice.rewards.discriminator import gradient_penalty
+from apprentice.rewards.adversary import Adversary, Rows
+from apprentice.rewards.discriminator import Discriminator, gradient_penalty
 from apprentice.rewards.learned import LearnedReward
 
 
@@ -43,38 +40,73 @@ class GAILConfig(AdversarialConfig):
         check_fields(self, nonnegative=("gradient_penalty",))
 
 
+class GAILDiscriminator(Adversary):
+    """GAIL's (and DAC's) discriminator: ``z(s, a)``, or ``z(s, s')`` from states only.
+
+    With ``gradient_penalty``, the WGAN-GP penalty is added to its loss.
+
+    Args:
+        network: the :class:`~apprentice.rewards.discriminator.Discriminator` network.
+        demos: the demonstrations.
+        gradient_penalty: weight of the WGAN-GP penalty on interpolated inputs (0: none).
+        **settings: the :class:`~apprentice.rewards.adversary.Adversary`'s.
+    """
+
+    def __init__(
+        self,
+        network: Discriminator,
+        demos: Dataset,
+        *,
+        gradient_penalty: float = 0.0,
+        **settings: Any,
+    ) -> None:
+        self.network = network
+        """The network (what :class:`~apprentice.rewards.learned.LearnedReward` saves)."""
+        self.gradient_penalty = gradient_penalty
+        super().__init__(network, demos, **settings)
+
+    def inputs(self, rows: Rows) -> torch.Tensor:
+        """The network's encoded inputs of ``rows``."""
+        return self.network.inputs(rows["obs"], rows["actions"], rows["next_obs"])
+
+    def raw_logits(self, rows: Rows) -> torch.Tensor:
+        """``z`` of each row."""
+        return self.network.head_logits(self.inputs(rows))
+
+    def penalty(self, expert: Rows, learner: Rows) -> torch.Tensor | float:
+        """The gradient penalty, times its weight."""
+        if not self.gradient_penalty:
+            return 0.0
+        x_e, x_l = self.inputs(expert), self.inputs(learner)
+        return self.gradient_penalty * gradient_penalty(self.network, x_e, x_l, self.generator)
+
+    def learned_reward(self, source: str) -> LearnedReward:
+        """The network in the reward form, measured from the absorbing state's."""
+        return LearnedReward(
+            self.network, form=self.reward_form, offset=self.reward_offset(), source=source
+        )
+
+
 class GAIL(Adversarial):
     """Generative adversarial imitation of ``demos`` (see the module docs and :class:`Adversarial`)."""
 
     config_class = GAILConfig
     config: GAILConfig
+    adversary: GAILDiscriminator
 
-    def _build(self) -> torch.nn.Module:
+    def build_adversary(self) -> GAILDiscriminator:
+        """A :class:`GAILDiscriminator` of the config's shape."""
         reads = "transition" if self.config.state_only else "state-action"
-        self.discriminator = self._network(reads, self.seed)
-        return self.discriminator
-
-    def _inputs(self, rows: Rows) -> torch.Tensor:
-        return self.discriminator.inputs(rows["obs"], rows["actions"], rows["next_obs"])
-
-    def _logits(self, rows: Rows) -> torch.Tensor:
-        return self.discriminator.head_logits(self._inputs(rows))
-
-    def _penalty(self, expert: Rows, learner: Rows) -> torch.Tensor | float:
-        weight = self.config.gradient_penalty
-        if not weight:
-            return 0.0
-        x_e, x_l = self._inputs(expert), self._inputs(learner)
-        return weight * gradient_penalty(self.discriminator, x_e, x_l, self._generator)
+        return GAILDiscriminator(
+            self.network(reads, self.seed),
+            self.demos,
+            gradient_penalty=self.config.gradient_penalty,
+            **self.adversary_settings(),
+        )
 
     def learned_reward(self) -> LearnedReward:
         """The discriminator in the config's reward form, measured from the absorbing state's."""
-        return LearnedReward(
-            self.discriminator,
-            form=self.config.reward,
-            offset=self.reward_offset(),
-            source=self.config.algo,
-        )
+        return self.adversary.learned_reward(self.config.algo)
 
 
 gail = GAIL.train

@@ -48,9 +48,10 @@ from apprentice.config import check_fields
 from apprentice.data.dataset import Dataset
 from apprentice.envs import make_vec
 from apprentice.errors import UserError
-from apprentice.il.adversarial import checked_config, distinct_observations
+from apprentice.il.adversarial import checked_config
 from apprentice.nn.policy import Policy
 from apprentice.registry import Kind, Task, Trained, register
+from apprentice.rewards.adversary import distinct_observations
 from apprentice.rewards.discriminator import Discriminator
 from apprentice.rewards.learned import LearnedReward
 from apprentice.rl.common import RewardFn, check_spaces

@@ -48,25 +48,18 @@ that saves and loads (:func:`~apprentice.rewards.learned.load_reward`) like GAIL
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import ClassVar
+from typing import Any, ClassVar
 
-import numpy as np
 import torch
 
 from apprentice.data.dataset import Dataset
-from apprentice.errors import UserError
-from apprentice.il.adversarial import (
-    Adversarial,
-    AdversarialConfig,
-    Rows,
-    register_adversarial,
-)
-from apprentice.nn.torch_policy import TorchPolicy
+from apprentice.il.adversarial import Adversarial, AdversarialConfig, register_adversarial
 from apprentice.registry import Kind
+from apprentice.rewards.adversary import Adversary, Rows
 from apprentice.rewards.discriminator import Discriminator
 from apprentice.rewards.learned import LearnedReward
-from apprentice.rl.learner import Learner
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -118,60 +111,49 @@ def gcl_loss(
     return -demo_rewards.mean() + log_z
 
 
-class GCL(Adversarial):
-    """Guided cost learning on ``demos`` (see the module docs and :class:`Adversarial`)."""
+class GCLReward(Adversary):
+    """GCL's reward network as a discriminator: its logit is the reward ``r``.
 
-    config_class = GCLConfig
-    config: GCLConfig
-    _rollout_rows = False
-    """Whether :meth:`_rows` is building a rollout's rows (true once the constructor is done)."""
+    Its loss is :func:`gcl_loss`, the generator's rows weighted by their sampler's densities.
+
+    Args:
+        network: the reward network.
+        demos: the demonstrations.
+        log_prob: ``log pi(a|s)`` of a batch under the generator's current policy.
+        **settings: the :class:`~apprentice.rewards.adversary.Adversary`'s.
+    """
 
     def __init__(
         self,
+        network: Discriminator,
         demos: Dataset,
-        config: AdversarialConfig | None = None,
         *,
-        learner: Learner | None = None,
-        seed: int = 0,
+        log_prob: Callable[[torch.Tensor, torch.Tensor], torch.Tensor],
+        **settings: Any,
     ) -> None:
-        super().__init__(demos, config, learner=learner, seed=seed)
-        self._rollout_rows = True
+        self.network = network
+        self.log_prob = log_prob
+        super().__init__(network, demos, **settings)
 
-    def _build(self) -> torch.nn.Module:
-        reads = "state" if self.config.state_only else "state-action"
-        self.reward_net: Discriminator = self._network(reads, self.seed)
-        return self.reward_net
-
-    def _logits(self, rows: Rows) -> torch.Tensor:
+    def raw_logits(self, rows: Rows) -> torch.Tensor:
         """``r`` of each row."""
-        out: torch.Tensor = self.reward_net(rows["obs"], rows["actions"], rows["next_obs"])
+        out: torch.Tensor = self.network(rows["obs"], rows["actions"], rows["next_obs"])
         return out
 
     def log_q(self, rows: Rows) -> torch.Tensor:
         """``log pi(a|s)`` of each row under the generator's current policy (0 when absorbing)."""
-        policy = self.learner.policy
-        if not isinstance(policy, TorchPolicy):
-            raise UserError(
-                f"GCL needs a torch policy's log-probabilities, not {type(policy).__name__}"
-            )
-        with torch.no_grad():
-            log_pi = policy.log_prob(rows["obs"], rows["actions"])
+        log_pi = self.log_prob(rows["obs"], rows["actions"])
         return torch.where(rows["absorbing"], torch.zeros_like(log_pi), log_pi)
 
-    def _rows(
-        self, obs: np.ndarray, actions: np.ndarray, next_obs: np.ndarray, terminated: np.ndarray
-    ) -> Rows:
-        """The adversarial rows; a rollout's also record ``log_q``, their sampler's.
+    def annotate(self, rows: Rows) -> Rows:
+        """A rollout's rows record ``log_q``, their sampler's, while that policy is the learner's.
 
-        A rollout's rows are built (by :meth:`reward`) while the policy that sampled them is the
-        learner's. The demonstrations' rows, built by the constructor, get theirs at each step.
+        The demonstrations' rows get theirs at each step.
         """
-        rows = super()._rows(obs, actions, next_obs, terminated)
-        if self._rollout_rows:
-            rows["log_q"] = self.log_q(rows)
+        rows["log_q"] = self.log_q(rows)
         return rows
 
-    def _loss(self, expert: Rows, learner: Rows) -> tuple[torch.Tensor, dict[str, float]]:
+    def loss(self, expert: Rows, learner: Rows) -> tuple[torch.Tensor, dict[str, float]]:
         """:func:`gcl_loss` with the demonstrations in the background; its importance weights."""
         r_demo, r_gen = self.logits(expert), self.logits(learner)
         background = torch.cat([r_demo, r_gen])
@@ -187,13 +169,29 @@ class GCL(Adversarial):
             "irl_effective_samples": float(1.0 / w.pow(2).sum()),
         }
 
+
+class GCL(Adversarial):
+    """Guided cost learning on ``demos`` (see the module docs and :class:`Adversarial`)."""
+
+    config_class = GCLConfig
+    config: GCLConfig
+    adversary: GCLReward
+
+    def build_adversary(self) -> GCLReward:
+        """A :class:`GCLReward` of the config's shape, reading the generator's policy."""
+        reads = "state" if self.config.state_only else "state-action"
+        return GCLReward(
+            self.network(reads, self.seed),
+            self.demos,
+            log_prob=self.policy_log_prob,
+            **self.adversary_settings(),
+        )
+
     def learned_reward(self) -> LearnedReward:
         """``r - z_abs``: the reward, measured from the absorbing state's."""
+        adv = self.adversary
         return LearnedReward(
-            self.reward_net,
-            form="logit",
-            offset=float(self.z_abs.detach()),
-            source=self.config.algo,
+            adv.network, form="logit", offset=float(adv.z_abs.detach()), source=self.config.algo
         )
 
 

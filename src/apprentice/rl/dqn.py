@@ -50,13 +50,9 @@ from apprentice.data.types import Transitions
 from apprentice.errors import UserError
 from apprentice.nn.networks import check_network_fields
 from apprentice.nn.q_policy import QPolicy
+from apprentice.nn.state import generator_tensor, load_optimizer_tensors, optimizer_tensors
 from apprentice.registry import Kind, register
 from apprentice.rl.common import RewardFn, RolloutCollector
-from apprentice.rl.learner import (
-    generator_tensor,
-    load_optimizer_tensors,
-    optimizer_tensors,
-)
 from apprentice.rl.replay import (
     CriticObjectives,
     OffPolicyLearner,

@@ -34,14 +34,10 @@ from apprentice.data.types import Transitions
 from apprentice.errors import UserError
 from apprentice.nn.networks import ACTIVATIONS, check_network_fields, input_dim
 from apprentice.nn.squashed_policy import SquashedPolicy, check_bounded
+from apprentice.nn.state import generator_tensor, load_optimizer_tensors, optimizer_tensors
 from apprentice.registry import Kind
 from apprentice.rl.common import RewardFn, RolloutCollector, RunningMeanStd
-from apprentice.rl.learner import (
-    auto_threads,
-    generator_tensor,
-    load_optimizer_tensors,
-    optimizer_tensors,
-)
+from apprentice.rl.learner import auto_threads
 from apprentice.rl.replay import (
     CriticObjectives,
     Minibatch,

@@ -18,6 +18,7 @@ from torch import nn
 from apprentice.config import check_fields
 from apprentice.errors import UserError
 from apprentice.nn.networks import build_network, check_network_fields
+from apprentice.nn.state import generator_tensor, load_optimizer_tensors, optimizer_tensors
 from apprentice.nn.torch_policy import TorchPolicy
 from apprentice.registry import Kind
 from apprentice.rl.common import (
@@ -32,12 +33,7 @@ from apprentice.rl.common import (
     policy_sampler,
     schedule,
 )
-from apprentice.rl.learner import (
-    Learner,
-    generator_tensor,
-    load_optimizer_tensors,
-    optimizer_tensors,
-)
+from apprentice.rl.learner import Learner
 
 
 @dataclass(frozen=True, kw_only=True)

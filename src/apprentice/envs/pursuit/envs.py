@@ -202,7 +202,7 @@ class PursuitEvasionEnv(gym.Env[np.ndarray, np.ndarray]):
             return None
         if self.render_mode == "rgb_array":
             return render.to_array(render.draw(self.game, 0, self.scores, self.message))
-        pygame = render._pygame()
+        pygame = render.pygame_module()
         if self._window is None:
             pygame.display.init()
             pygame.display.set_caption("apprentice: pursuit game")
@@ -217,7 +217,7 @@ class PursuitEvasionEnv(gym.Env[np.ndarray, np.ndarray]):
     def close(self) -> None:
         """Close the pygame window, if one is open."""
         if self._window is not None:
-            render._pygame().display.quit()
+            render.pygame_module().display.quit()
             self._window = None
 
 

@@ -21,7 +21,8 @@ FOOTER = 40
 HUMAN, COMPUTER, YELLOW = (220, 40, 40), (40, 170, 60), (240, 210, 30)
 
 
-def _pygame() -> Any:
+def pygame_module() -> Any:
+    """pygame, imported on first use (the ``games`` extra), or a clear error."""
     try:
         os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
         import pygame
@@ -44,7 +45,7 @@ def draw(
     game: PursuitGame, g: int, scores: np.ndarray, message: str = "", surface: Any = None
 ) -> Any:
     """Draw game ``g`` onto ``surface`` (a new one when None) and return the surface."""
-    pygame = _pygame()
+    pygame = pygame_module()
     if not pygame.font.get_init():
         pygame.font.init()
     cfg = game.config
@@ -120,5 +121,5 @@ def draw(
 
 def to_array(surface: Any) -> np.ndarray:
     """A surface as an ``(H, W, 3)`` uint8 array."""
-    pygame = _pygame()
+    pygame = pygame_module()
     return np.ascontiguousarray(np.transpose(pygame.surfarray.pixels3d(surface), (1, 0, 2)))
