@@ -10,7 +10,7 @@ import numpy as np
 
 from apprentice.bench import Store, load_suite
 from apprentice.bench.suite import Cell
-from test_cli import run_cli
+from test_cli import assert_user_error, run_cli
 
 
 def fill(folder: Path) -> None:
@@ -73,6 +73,14 @@ def test_report_writes_markdown_and_a_self_contained_page(tmp_path: Path) -> Non
 def test_report_of_a_folder_without_a_run_is_an_error(tmp_path: Path) -> None:
     proc = run_cli("bench", "report", tmp_path, cwd=tmp_path)
     assert proc.returncode == 2 and "no suite.json" in proc.stderr
+
+
+def test_report_of_a_folder_whose_suite_is_not_text_is_one_line(tmp_path: Path) -> None:
+    fill(tmp_path)
+    (tmp_path / "suite.json").write_bytes(b"\xff\xfe\x00garbage")
+    line = assert_user_error(run_cli("bench", "report", tmp_path, cwd=tmp_path))
+    assert f"{tmp_path / 'suite.json'}: not a JSON file" in line
+    assert not (tmp_path / "report.md").exists()
 
 
 def test_a_text_column_counts_its_values() -> None:

@@ -41,6 +41,24 @@ def test_a_damaged_middle_line_is_an_error_naming_it(tmp_path: Path) -> None:
         store.records()
 
 
+def test_files_that_are_not_text_are_errors_naming_them(tmp_path: Path) -> None:
+    store = Store(tmp_path)
+    store.path.write_bytes(b'{"key": "a"}\n\x89PNG\r\n')
+    with pytest.raises(UserError, match=r"records.jsonl:2: not a record"):
+        store.records()
+    (tmp_path / "suite.json").write_bytes(b"\xff\xfe\x00garbage")
+    with pytest.raises(UserError, match=r"suite.json: not a JSON file \(byte 0xff at offset 0"):
+        store.suite()
+    (tmp_path / "suite.json").write_text("[1, 2]")
+    with pytest.raises(UserError, match=r"suite.json: not a suite"):
+        store.suite()
+    store.save_shared("CartPole-v1", {"random": 1.0}, ("random",))
+    (shared,) = (tmp_path / "shared").iterdir()
+    shared.write_bytes(b"\xff\xfe\x00garbage")
+    with pytest.raises(UserError, match=rf"{shared.name}: not a JSON file.*remove it"):
+        store.shared("CartPole-v1")
+
+
 def test_shared_values_round_trip_with_files(tmp_path: Path) -> None:
     store = Store(tmp_path)
     shared = {"files": {"model.safetensors": b"\x00\x01"}, "random": 1.5, "demos": object()}

@@ -121,6 +121,24 @@ def test_a_bad_suite_is_refused_in_one_line(
         load_suite(path)
 
 
+NOT_TEXT = {"utf16-garbage": b"\xff\xfe\x00garbage", "png": b"\x89PNG\r\n\x1a\n\x00\x00\x00\rIHDR"}
+"""Bytes that are no UTF-8 text: what a user gives when they pick the wrong file."""
+
+
+@pytest.mark.parametrize("name", ["suite.toml", "figure.png"])
+@pytest.mark.parametrize("data", NOT_TEXT.values(), ids=NOT_TEXT.keys())
+def test_a_file_that_is_not_text_is_refused_in_one_line_naming_it(
+    tmp_path: Path, name: str, data: bytes
+) -> None:
+    path = tmp_path / name
+    path.write_bytes(data)
+    out = tmp_path / "out"
+    line = assert_user_error(run_cli("bench", "run", path, "--out", out, cwd=tmp_path))
+    assert f"{path}: not a suite file" in line and "not UTF-8 text" in line
+    assert "classic-imitation" in line  # what to give instead
+    assert not out.exists()
+
+
 def test_the_cli_refuses_a_bad_suite_before_anything_runs(tmp_path: Path) -> None:
     path = write(tmp_path, GOOD.replace('task = ["CartPole-v1"]', 'task = ["CartPol-v1"]'))
     out = tmp_path / "out"

@@ -5,8 +5,8 @@ import h5py
 import numpy as np
 import pytest
 
-from apprentice.data import Dataset, check_dataset, collect, save_dataset
-from apprentice.errors import UserError
+from apprentice.data import Dataset, check_dataset, collect, load_dataset, save_dataset
+from apprentice.errors import DataError, UserError
 from apprentice.nn import RandomPolicy
 
 
@@ -65,6 +65,11 @@ def test_reports_metadata_that_disagrees_with_the_file(folder):
     file.write_text("{not json")
     (problem,) = check_dataset(folder)
     assert problem.where == "metadata" and "metadata.json" in problem.message
+    file.write_bytes(b"\xff\xfe\x00garbage")  # not even text: a one-line problem, no traceback
+    (problem,) = check_dataset(folder)
+    assert problem.where == "metadata" and "metadata.json: not a JSON file" in problem.message
+    with pytest.raises(DataError, match=r"metadata.json: not a JSON file \(byte 0xff"):
+        load_dataset(folder)
 
 
 def test_missing_field_and_unreadable_file(folder):

@@ -1,6 +1,7 @@
 """The pursuit game's iterative two-team framework: rounds, resume, the win-rate matrix."""
 
 import json
+import types
 
 import numpy as np
 import pytest
@@ -139,6 +140,13 @@ def test_bad_arguments_are_refused_before_anything_is_written(tmp_path):
         with pytest.raises(UserError, match=words):
             train_teams(args, tmp_path / "bad", progress=False)
         assert not (tmp_path / "bad").exists()
+
+
+def test_a_state_file_that_is_not_text_is_an_error_naming_it(tmp_path):
+    (tmp_path / "teams.json").write_bytes(b"\xff\xfe\x00garbage")
+    folder = types.SimpleNamespace(path=tmp_path)
+    with pytest.raises(UserError, match=r"teams.json: not a JSON file .*--overwrite"):
+        teams_module._State(folder, tiny())
 
 
 def test_cli_train_teams(tmp_path, capsys):

@@ -31,7 +31,7 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
-from apprentice._fs import write_atomic
+from apprentice._fs import read_json, write_atomic
 from apprentice.errors import DataError, UserError
 
 RECORDS = "records.jsonl"
@@ -54,8 +54,8 @@ class Store:
             if not line.strip():
                 continue
             try:
-                out.append(json.loads(line))
-            except json.JSONDecodeError as exc:
+                out.append(json.loads(line.decode("utf-8")))
+            except (json.JSONDecodeError, UnicodeDecodeError) as exc:
                 raise DataError(
                     f"{self.path}:{number}: not a record ({exc}); remove that line to go on"
                 ) from exc
@@ -87,7 +87,7 @@ class Store:
         path = self._shared_path(group)
         if not path.is_file():
             return None
-        data = json.loads(path.read_text())
+        data = read_json(path, hint="remove it, and the next run prepares the group again")
         files = {k: base64.b64decode(v) for k, v in data.pop("files", {}).items()}
         return {**data, "files": files}
 
@@ -117,7 +117,12 @@ class Store:
     def suite(self) -> dict[str, Any] | None:
         """The suite the folder's records belong to (None for a new folder)."""
         path = self.folder / "suite.json"
-        return json.loads(path.read_text()) if path.is_file() else None
+        if not path.is_file():
+            return None
+        data = read_json(path, hint="give the --out of an apprentice bench run")
+        if not isinstance(data, dict):
+            raise DataError(f"{path}: not a suite; give the --out of an apprentice bench run")
+        return data
 
     def save_suite(self, suite: Mapping[str, Any]) -> None:
         """Record the suite; a folder holds one suite's records (a changed grid is fine)."""

@@ -51,6 +51,7 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
+from apprentice._fs import read_text
 from apprentice.errors import UserError
 
 FIELDS = {
@@ -262,7 +263,12 @@ def load_suite(name: str | Path) -> Suite:
     if path.suffix == ".toml" or path.exists():
         if not path.is_file():
             raise UserError(f"{path}: no such suite file")
-        where, text = str(path), path.read_text()
+        where = str(path)
+        text = read_text(
+            path,
+            what="a suite file",
+            hint=f"give a suite file (TOML text) or one of {', '.join(shipped())}",
+        )
     else:
         entry = resources.files("apprentice.bench").joinpath("suites", f"{name}.toml")
         if not entry.is_file():

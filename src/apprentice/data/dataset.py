@@ -28,7 +28,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from apprentice._fs import replace_folder
+from apprentice._fs import read_json, replace_folder
 from apprentice.data.types import Trajectory, Transitions, flatten
 from apprentice.data.values import unusable
 from apprentice.envs import make
@@ -545,11 +545,13 @@ def _minari_metadata(dataset: Dataset, dataset_id: str) -> dict[str, Any]:
 def read_metadata(folder: Path) -> dict[str, Any]:
     """The raw ``metadata.json`` of a dataset folder, with a clear error when it is unreadable."""
     file = folder / "data" / "metadata.json"
+    hint = "give a dataset folder apprentice or Minari wrote, or make this one again"
     try:
-        with open(file) as f:
-            raw: dict[str, Any] = json.load(f)
-    except (OSError, json.JSONDecodeError) as exc:
+        raw = read_json(file, hint=hint)
+    except OSError as exc:
         raise DataError(f"{file}: cannot read the dataset's metadata ({exc})") from exc
+    if not isinstance(raw, dict):
+        raise DataError(f"{file}: not a dataset's metadata (no JSON object); {hint}")
     return raw
 
 

@@ -32,6 +32,7 @@ import numpy as np
 from gymnasium import spaces
 
 from apprentice import registry
+from apprentice._fs import read_json
 from apprentice.data import Dataset, Trajectory, load_dataset
 from apprentice.envs.pursuit import PursuitConfig, PursuitVectorEnv
 from apprentice.envs.pursuit.exact import MAX_STATES, best_response, n_states
@@ -217,14 +218,9 @@ class _State:
     def __init__(self, folder: RunFolder, args: TeamsArgs) -> None:
         self.folder = folder
         file = folder.path / STATE
-        data: dict[str, Any] = {}
-        if file.is_file():
-            try:
-                data = json.loads(file.read_text())
-            except json.JSONDecodeError as exc:
-                raise DataError(
-                    f"{file}: unreadable ({exc}); start again with --overwrite"
-                ) from exc
+        data: Any = read_json(file, hint="start again with --overwrite") if file.is_file() else {}
+        if not isinstance(data, dict):
+            raise DataError(f"{file}: not a teams run's state; start again with --overwrite")
         self.rounds: list[dict[str, Any]] = list(data.get("rounds", []))
         self.players: dict[str, list[dict[str, Any]]] = data.get("players") or {
             "human": [{"name": args.human_start, "path": args.human_start, "round": 0}],
