@@ -383,6 +383,35 @@ def test_eval_scripted_expert(tmp_path: Path) -> None:
     assert result["env"] == "CartPole-v1"
 
 
+@pytest.mark.parametrize(
+    "game",
+    [{"width": 12}, {"width": 10, "height": 9, "n_humans": 2}],
+    ids=["wider", "larger-with-two-humans"],  # the second changes the observation's shape
+)
+def test_eval_scripted_evader_in_a_larger_game_plays_as_in_train_teams(
+    tmp_path: Path, game: dict[str, int]
+) -> None:
+    from apprentice.envs.pursuit import PursuitConfig
+    from apprentice.envs.pursuit.players import EVAL_SEED, play_games
+
+    games = 40
+    env_set = [arg for key, value in game.items() for arg in ("--env-set", f"{key}={value}")]
+    ok(
+        run_cli(
+            *("eval", "scripted:pursuit-evader", "apprentice/PursuitEvasion-v0", *env_set),
+            *("--episodes", games, "--envs", games, "--seed", EVAL_SEED, "--json", "out.json"),
+            cwd=tmp_path,
+        )
+    )
+    result = read_json(tmp_path / "out.json")
+    # train teams' win-rate matrix plays the evader against chase with play_games: one game per
+    # copy, game i reset with seed EVAL_SEED + i, as this eval does
+    in_teams = play_games(PursuitConfig(**game), "evader", "chase", games).mean()
+    assert result["n_episodes"] == games
+    assert result["success_rate"] == pytest.approx(in_teams)
+    assert 0.0 < in_teams < 1.0  # a real game, not one decided at the start
+
+
 def test_eval_normalized_with_expert(tmp_path: Path) -> None:
     ok(
         run_cli(
@@ -455,6 +484,13 @@ USER_ERRORS = {
         ["scripted:acrobot", "Acrobot-v1"],
     ),
     "unknown scripted expert": (["eval", "scripted:nope", "CartPole-v1"], ["scripted:nope"]),
+    "scripted evader in a game where the agent plays Team Computer": (
+        [
+            *("eval", "scripted:pursuit-evader", "apprentice/PursuitEvasion-v0"),
+            *("--env-set", "team=computer"),
+        ],
+        ["scripted:pursuit-evader", "team=computer", "team=human"],
+    ),
     "non-policy folder as policy": (
         ["eval", "notpolicy", "CartPole-v1"],
         ["notpolicy", "not a policy folder"],

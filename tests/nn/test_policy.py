@@ -143,6 +143,25 @@ def test_scripted_expert_saves_by_name_and_resolves(tmp_path):
         resolve_expert(torch_policy, env.observation_space, env.action_space)
 
 
+def test_the_scripted_evader_is_built_for_the_game_it_plays(tmp_path):
+    from apprentice.envs.pursuit import PursuitConfig, PursuitVectorEnv, evader
+
+    config = PursuitConfig(width=12, height=10)
+    venv = PursuitVectorEnv(16, config)
+    obs, _ = venv.reset(seed=0)
+    own = evader(config)(obs)
+    spaces_ = (venv.single_observation_space, venv.single_action_space)
+    given = resolve_expert("scripted:pursuit-evader", *spaces_, env=venv)
+    np.testing.assert_array_equal(given.act(obs), own)
+    # without the env (a dataset's spaces, a saved policy), the default game's evader until
+    # collect, evaluate or DAgger bind it to the env it acts in
+    unbound = resolve_expert("scripted:pursuit-evader", *spaces_)
+    loaded = load_policy(unbound.save(tmp_path / "evader"))
+    for policy in (unbound, loaded):
+        policy.bind(venv)
+        np.testing.assert_array_equal(policy.act(obs), own)
+
+
 def test_seeding_a_policy_leaves_torch_global_rng_alone():
     torch.manual_seed(123)
     expected = torch.rand(3)

@@ -429,7 +429,9 @@ def _prepare_imitation(
             expert = _load_files(shared["files"])
         else:
             env = make_vec(task, 1)
-            expert = resolve_expert(source, env.single_observation_space, env.single_action_space)
+            expert = resolve_expert(
+                source, env.single_observation_space, env.single_action_space, env=env
+            )
             env.close()
             shared["files"] = {}
     if "random" not in shared:

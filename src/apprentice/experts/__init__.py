@@ -20,12 +20,15 @@ def resolve_expert(
     action_space: gym.Space[Any],
     *,
     seed: int | None = None,
+    env: Any = None,
 ) -> Policy:
     """The policy named by ``spec``: random, scripted:NAME, human, a policy folder or a run.
 
     ``human`` is a person answering at the keyboard (:class:`~apprentice.experts.human.
     KeyboardExpert`); a run is a folder ``apprentice expert train`` or ``train`` wrote. The
-    policy is checked against the environment's spaces.
+    policy is checked against the environment's spaces. ``env``, the env (or vector env) it
+    will act in, when there is one: a scripted controller is built for it (see
+    :func:`~apprentice.experts.scripted.scripted_expert`).
     """
     text = os.fspath(spec)
     if text == "human":
@@ -35,7 +38,7 @@ def resolve_expert(
     if text == "random":
         return RandomPolicy(observation_space, action_space, seed=seed)
     if text.startswith("scripted:"):
-        return scripted_expert(text.split(":", 1)[1], observation_space, action_space)
+        return scripted_expert(text.split(":", 1)[1], observation_space, action_space, env=env)
     policy = load_policy(text)  # a policy folder, or a run folder holding one
     if (
         policy.action_space != action_space

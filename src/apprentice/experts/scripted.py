@@ -2,8 +2,9 @@
 
 ``sensor-car`` is :func:`apprentice.envs.sensor_car.avoid`, the wall- and obstacle-avoiding
 driver of ``apprentice/SensorCar-v0``; ``pursuit-evader`` is
-:func:`apprentice.envs.pursuit.evader` for Team Human of ``apprentice/PursuitEvasion-v0``'s
-default game (for other rules, build ``evader(config)`` in Python).
+:func:`apprentice.envs.pursuit.evader` for Team Human of ``apprentice/PursuitEvasion-v0``, built
+for the rules of the game it is given (its size, players, speeds, windows: ``--env-set``), as
+``apprentice train teams`` builds its evader; given no env, for the default game.
 
 Each is a batched NumPy function of the observation. ``scripted:NAME`` on the command line, or
 :func:`scripted_expert` in Python, gives one as a :class:`~apprentice.nn.Policy`.
@@ -26,7 +27,7 @@ import numpy as np
 
 from apprentice.envs.driving import PurePursuit
 from apprentice.envs.highway import idm_mobil
-from apprentice.envs.pursuit import PursuitConfig, evader
+from apprentice.envs.pursuit import PursuitConfig, evader, game_config
 from apprentice.envs.sensor_car import avoid
 from apprentice.envs.tabular import GridWorldConfig, ObjectWorldConfig
 from apprentice.errors import UserError
@@ -85,8 +86,28 @@ class Scripted:
     """A registered controller and the environment it is written for."""
 
     fn: Callable[[Any], np.ndarray]
-    """The controller: of an observation batch (SCRIPTED) or of an env (SIMULATOR)."""
+    """The controller: of an observation batch (SCRIPTED) or of an env (SIMULATOR); for a
+    controller with a ``build``, the one for ``env_id``'s defaults."""
     env_id: str
+    build: Callable[[Any], Callable[[np.ndarray], np.ndarray] | None] | None = None
+    """For a controller written for every variant of its env (the pursuit game's sizes and
+    teams): ``build(env)`` is the controller for the variant ``env`` is (a UserError when it
+    cannot play it), None when the variant cannot be read from ``env``."""
+
+
+def _evader_for(env: Any) -> Callable[[np.ndarray], np.ndarray] | None:
+    """:func:`~apprentice.envs.pursuit.evader` for the rules of the pursuit game ``env`` plays."""
+    config = game_config(env)
+    if config is None:
+        return None
+    if config.team != "human" or config.decentralised or config.joint_action:
+        raise UserError(
+            "scripted:pursuit-evader moves all of Team Human with one MultiDiscrete action, but "
+            f"this game has team={config.team}, decentralised={config.decentralised}, "
+            f"joint_action={config.joint_action}; play it with team=human (the default), "
+            "decentralised=false and joint_action=false"
+        )
+    return evader(config)
 
 
 SCRIPTED: Mapping[str, Scripted] = {
@@ -95,20 +116,40 @@ SCRIPTED: Mapping[str, Scripted] = {
     "acrobot": Scripted(acrobot, "Acrobot-v1"),
     "pendulum": Scripted(pendulum, "Pendulum-v1"),
     "sensor-car": Scripted(avoid, "apprentice/SensorCar-v0"),
-    "pursuit-evader": Scripted(evader(PursuitConfig()), "apprentice/PursuitEvasion-v0"),
+    "pursuit-evader": Scripted(
+        evader(PursuitConfig()), "apprentice/PursuitEvasion-v0", build=_evader_for
+    ),
     "gridworld": Scripted(Planner(GridWorldConfig), "apprentice/GridWorld-v0"),
     "objectworld": Scripted(Planner(ObjectWorldConfig), "apprentice/ObjectWorld-v0"),
 }
 
 
 class ScriptedPolicy(FunctionPolicy):
-    """A registered controller as a policy; saves as a reference to its name."""
+    """A registered controller as a policy; saves as a reference to its name.
+
+    A controller with a :attr:`Scripted.build` is rebuilt by :meth:`bind` for the env it acts
+    in (``collect``, ``evaluate`` and DAgger bind every policy to the env they step).
+    """
 
     kind = "scripted"
 
-    def __init__(self, name: str, observation_space: gym.Space[Any], action_space: gym.Space[Any]):
-        super().__init__(SCRIPTED[name].fn, observation_space, action_space)
+    def __init__(
+        self,
+        name: str,
+        observation_space: gym.Space[Any],
+        action_space: gym.Space[Any],
+        *,
+        fn: Callable[[np.ndarray], np.ndarray] | None = None,
+    ):
+        super().__init__(SCRIPTED[name].fn if fn is None else fn, observation_space, action_space)
         self.name = name
+
+    def bind(self, env: Any) -> None:
+        """Play the variant of the env ``env`` is (a controller with a ``build``; else nothing)."""
+        build = SCRIPTED[self.name].build
+        fn = None if build is None else build(env)
+        if fn is not None:
+            self.fn = fn
 
     def config(self) -> dict[str, Any]:
         """The controller's name."""
@@ -176,11 +217,16 @@ def scripted_expert(
     name: str,
     observation_space: gym.Space[Any] | None = None,
     action_space: gym.Space[Any] | None = None,
+    *,
+    env: Any = None,
 ) -> ScriptedPolicy | SimulatorExpert:
     """The controller registered as ``name``, checked against the given spaces.
 
-    Without spaces, those of the controller's own environment are used. A simulator
-    controller (:data:`SIMULATOR`) takes any observations; its env is checked when it drives.
+    Without spaces, those of the controller's own environment are used. ``env`` (a Gymnasium
+    env or vector env): the env it will act in; a controller written for every variant of its
+    env (:attr:`Scripted.build`, the pursuit evader) is then built for that variant and takes
+    its spaces. A simulator controller (:data:`SIMULATOR`) takes any observations; its env is
+    checked when it drives.
     """
     if name in SIMULATOR:
         if observation_space is None or action_space is None:
@@ -197,9 +243,14 @@ def scripted_expert(
             f"{', '.join(sorted([*SCRIPTED, *SIMULATOR]))}"
         )
     entry = SCRIPTED[name]
-    env = gym.make(entry.env_id)
-    own_obs, own_act = env.observation_space, env.action_space
-    env.close()
+    fn = None if env is None or entry.build is None else entry.build(env)
+    if fn is not None:
+        single = isinstance(env, gym.Env)
+        own_obs = env.observation_space if single else env.single_observation_space
+        own_act = env.action_space if single else env.single_action_space
+    else:
+        with gym.make(entry.env_id) as own:
+            own_obs, own_act = own.observation_space, own.action_space
     for given, own, what in (
         (observation_space, own_obs, "observation"),
         (action_space, own_act, "action"),
@@ -211,7 +262,7 @@ def scripted_expert(
                 f"shape {given.shape}; known controllers: "
                 + ", ".join(f"scripted:{k} ({v.env_id})" for k, v in sorted(SCRIPTED.items()))
             )
-    return ScriptedPolicy(name, observation_space or own_obs, action_space or own_act)
+    return ScriptedPolicy(name, observation_space or own_obs, action_space or own_act, fn=fn)
 
 
 register_kind(

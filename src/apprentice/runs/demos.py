@@ -74,6 +74,7 @@ def record(
             venv.single_observation_space,
             venv.single_action_space,
             seed=recording.seed,
+            env=venv,
         )
         trajs = collect(
             policy,

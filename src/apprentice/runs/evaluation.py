@@ -110,21 +110,24 @@ def evaluate_policy(
 
 def _policy(args: EvalArgs) -> Policy:
     """The policy ``args.policy`` names, checked against the env's spaces."""
-    with make(args.env, **args.env_kwargs) as probe:
+    probe = make(args.env, **args.env_kwargs)
+    try:
         spaces = (probe.observation_space, probe.action_space)
-    return resolve_expert(args.policy, *spaces, seed=args.seed)
+        return resolve_expert(args.policy, *spaces, seed=args.seed, env=probe)
+    finally:
+        probe.close()
 
 
 def _returns(args: EvalArgs, plot: Path | None, progress: bool) -> EvalReport:
     venv = make_vec(args.env, args.n_envs, **args.env_kwargs)
     try:
         spaces = (venv.single_observation_space, venv.single_action_space)
-        target = resolve_expert(args.policy, *spaces, seed=args.seed)
+        target = resolve_expert(args.policy, *spaces, seed=args.seed, env=venv)
         refs = None
         if args.random_return is not None and args.expert_return is not None:
             refs = References(random=args.random_return, expert=args.expert_return)
         elif args.expert is not None:
-            expert = resolve_expert(args.expert, *spaces, seed=args.seed)
+            expert = resolve_expert(args.expert, *spaces, seed=args.seed, env=venv)
             refs = measure_references(
                 venv, expert, args.episodes, seed=args.seed, deterministic=args.deterministic
             )

@@ -225,7 +225,7 @@ def _expert(
     """The demonstrator and the seconds spent training it (an RL expert is saved to out/expert)."""
     obs_space, act_space = env.single_observation_space, env.single_action_space
     if config.expert not in registry.names("learner"):
-        return resolve_expert(config.expert, obs_space, act_space, seed=config.seed), 0.0
+        return resolve_expert(config.expert, obs_space, act_space, seed=config.seed, env=env), 0.0
     learner = registry.learner(config.expert)(seed=config.seed)
     start = time.perf_counter()
     policy = learner.learn(config.env_id, config.expert_steps, progress=progress)

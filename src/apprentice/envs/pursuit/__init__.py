@@ -18,7 +18,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from apprentice.envs.pursuit.envs import PursuitEvasionEnv, PursuitVectorEnv
+from apprentice.envs.pursuit.envs import PursuitEvasionEnv, PursuitVectorEnv, game_config
 from apprentice.envs.pursuit.exact import BestResponse, best_response
 from apprentice.envs.pursuit.game import (
     ACTIONS,
@@ -60,6 +60,7 @@ __all__ = [
     "collaborative",
     "ego_observations",
     "evader",
+    "game_config",
     "observation_names",
     "parallel_env",
     "team_player",

@@ -41,6 +41,21 @@ def make_config(config: PursuitConfig | None, overrides: dict[str, Any]) -> Purs
     return base.replace(**overrides) if overrides else base
 
 
+def game_config(env: Any) -> PursuitConfig | None:
+    """The rules of the pursuit game ``env`` plays, None when it is not a pursuit game.
+
+    ``env`` is a :class:`PursuitEvasionEnv` or :class:`PursuitVectorEnv`, wrapped or not, or a
+    :class:`~gymnasium.vector.SyncVectorEnv` of the former (an async vector env's copies live in
+    other processes, so it gives None).
+    """
+    base = getattr(env, "unwrapped", env)
+    copies = getattr(base, "envs", None)
+    if isinstance(copies, list | tuple) and copies:
+        base = getattr(copies[0], "unwrapped", copies[0])
+    config = getattr(base, "config", None)
+    return config if isinstance(config, PursuitConfig) else None
+
+
 class _Team:
     """One team's side of the game: spaces, decoding its actions, its opponent, its reward."""
 
