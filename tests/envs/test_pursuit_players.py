@@ -6,7 +6,7 @@ from gymnasium import spaces
 
 import apprentice  # noqa: F401  (registers the envs)
 from apprentice.envs.pursuit import PursuitConfig, PursuitEvasionEnv, PursuitVectorEnv, parallel_env
-from apprentice.envs.pursuit.exact import best_response
+from apprentice.envs.pursuit.exact import best_response, unsolvable
 from apprentice.envs.pursuit.game import observation_bounds
 from apprentice.envs.pursuit.players import (
     Player,
@@ -251,6 +251,10 @@ def test_exact_slices_equal_state_by_state_values_and_deterministic_path():
 
 
 def test_exact_best_response_refuses_what_it_cannot_solve():
+    assert unsolvable(PursuitConfig()) is None and unsolvable(SMALL) is None
+    assert "2 humans" in str(unsolvable(PursuitConfig(n_humans=2)))
+    assert "random goals" in str(unsolvable(PursuitConfig(random_goals=True)))
+    assert "102,036,996 states" in str(unsolvable(PursuitConfig(width=9, height=9)))
     with pytest.raises(UserError, match="one human"):
         best_response(PursuitConfig(n_humans=2))
     with pytest.raises(UserError, match="states"):

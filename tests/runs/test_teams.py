@@ -11,7 +11,7 @@ import apprentice  # noqa: F401  (registers the envs)
 import apprentice.runs.teams as teams_module
 from apprentice.data import Dataset, collect
 from apprentice.envs.pursuit import PursuitConfig, PursuitVectorEnv, collaborative
-from apprentice.errors import UserError
+from apprentice.errors import Note, UserError
 from apprentice.nn.policy import FunctionPolicy
 from apprentice.runs.teams import TeamsArgs, train_teams
 
@@ -136,6 +136,8 @@ def test_bad_arguments_are_refused_before_anything_is_written(tmp_path):
         (tiny(human_learner="no-such"), "unknown"),
         (tiny(env_kwargs={"widht": 6}), "no field widht"),
         (tiny(computer_start="no-such-team"), "neither a Team Computer strategy"),
+        (tiny(exact=True, env_kwargs={"width": 6, "height": 6, "n_humans": 2}), "2 humans"),
+        (tiny(exact=True, env_kwargs={"width": 9, "height": 9}), "more than the 80,000,000"),
     ):
         with pytest.raises(UserError, match=words):
             train_teams(args, tmp_path / "bad", progress=False)
@@ -147,6 +149,43 @@ def test_a_state_file_that_is_not_text_is_an_error_naming_it(tmp_path):
     folder = types.SimpleNamespace(path=tmp_path)
     with pytest.raises(UserError, match=r"teams.json: not a JSON file .*--overwrite"):
         teams_module._State(folder, tiny())
+
+
+def test_exact_on_a_game_it_cannot_solve_is_refused_before_out_is_touched(tmp_path):
+    from test_cli import assert_user_error, run_cli
+
+    out = tmp_path / "out"
+    argv = ["train", "teams", "--exact", "--rounds", "1", "--steps", "64", "--quiet"]
+    game = ["--env-set", "n_humans=2", "--env-set", "width=6", "--env-set", "height=6"]
+    line = assert_user_error(run_cli(*argv, *game, "--out", out, cwd=tmp_path))
+    assert "--exact" in line and "2 humans" in line  # why
+    assert "drop --exact" in line and "n_humans=1" in line  # what to do
+    assert not out.exists()
+    out.mkdir()  # a folder already there, even one --overwrite may replace, is left as it was
+    (out / "teams.json").write_text("{}")
+    line = assert_user_error(run_cli(*argv, *game, "--out", out, "--overwrite", cwd=tmp_path))
+    assert "--exact" in line
+    assert [p.name for p in out.iterdir()] == ["teams.json"]
+    assert (out / "teams.json").read_text() == "{}"
+
+
+def test_a_run_saved_with_exact_on_a_game_it_cannot_solve_resumes_without_it(tmp_path, monkeypatch):
+    args = tiny(
+        rounds=1, eval_games=4, exact=True, env_kwargs={"width": 6, "height": 6, "n_humans": 2}
+    )
+
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(teams_module, "unsolvable", lambda config: None)  # as before the check
+    monkeypatch.setattr(teams_module, "_train_round", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        train_teams(args, tmp_path / "run", progress=False)
+    monkeypatch.undo()
+    monkeypatch.setattr(teams_module, "_train_round", lambda *args, **kwargs: ("evader", {}))
+    with pytest.warns(Note, match="--exact is dropped for this run: .*2 humans"):
+        data = train_teams(args, tmp_path / "run", resume=True, progress=False)
+    assert len(data["rounds"]) == 1 and data["best_response"] == {}
 
 
 def test_cli_train_teams(tmp_path, capsys):

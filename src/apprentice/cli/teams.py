@@ -91,7 +91,8 @@ def teams(
         bool,
         typer.Option(
             help="Also solve each computer policy's exact best response (its exploitability; "
-            "one human, up to the default game's size; about 2 minutes each there)."
+            "one human with a fixed goal, up to the default game's size, refused otherwise; "
+            "about 2 minutes each there)."
         ),
     ] = False,
     warm_start: Annotated[

@@ -13,10 +13,11 @@ round (and finishes an interrupted RL round from its checkpoint), and can add ro
 After every round its policy plays 1,000 new games (game ``i`` reset with seed
 :data:`~apprentice.envs.pursuit.players.EVAL_SEED` ``+ i``, most likely actions) against every
 policy of the other team so far: the win-rate matrix, written as ``matrix.md`` and the heat map
-``matrix.png``. With ``exact``, where the game allows (one human, the default game's size), each
-computer policy's exploitability (Team Human's exact best response's win rate against it over
-the same starts, :func:`~apprentice.envs.pursuit.best_response`) is reported, and each human
-policy's win rate as a fraction of it.
+``matrix.png``. With ``exact``, each computer policy's exploitability (Team Human's exact best
+response's win rate against it over the same starts, :func:`~apprentice.envs.pursuit.best_response`)
+is reported, and each human policy's win rate as a fraction of it; a game the solver cannot
+solve (more than one human, random goals, more states than the default game's size allows:
+:func:`~apprentice.envs.pursuit.exact.unsolvable`) is refused before anything is trained.
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import time
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -35,7 +37,7 @@ from apprentice import registry
 from apprentice._fs import read_json
 from apprentice.data import Dataset, Trajectory, load_dataset
 from apprentice.envs.pursuit import PursuitConfig, PursuitVectorEnv
-from apprentice.envs.pursuit.exact import MAX_STATES, best_response, n_states
+from apprentice.envs.pursuit.exact import MAX_STATES, best_response, unsolvable
 from apprentice.envs.pursuit.game import observation_bounds
 from apprentice.envs.pursuit.players import (
     EVAL_SEED,
@@ -45,7 +47,7 @@ from apprentice.envs.pursuit.players import (
     team_player,
     team_size,
 )
-from apprentice.errors import DataError, UserError
+from apprentice.errors import DataError, Note, UserError
 from apprentice.runs.expert import ExpertArgs, train_expert
 from apprentice.runs.folder import RunFolder
 from apprentice.runs.imitation import ImitationArgs, train_imitation
@@ -97,7 +99,8 @@ class TeamsArgs:
     eval_games: int = 1000
     """New games per pair of policies in the win-rate matrix."""
     exact: bool = False
-    """Solve each computer policy's exact best response (exploitability), where the game allows."""
+    """Solve each computer policy's exact best response (exploitability); refused for a game the
+    solver cannot solve (:func:`~apprentice.envs.pursuit.exact.unsolvable`)."""
     warm_start: bool = True
     """A team's RL learner carries on from its previous round (weights, optimizer, observation
     statistics) against the new opponent; False: every round trains from scratch."""
@@ -130,6 +133,13 @@ def _check(args: TeamsArgs) -> PursuitConfig:
         if value not in allowed:
             raise UserError(f"{name} {value!r}: give one of {', '.join(allowed)}")
     config = args.config()
+    reason = unsolvable(config) if args.exact else None
+    if reason is not None:
+        raise UserError(
+            f"--exact: {reason}; drop --exact, or play a game it solves: one human "
+            f"(--env-set n_humans=1) with fixed goals, at most {MAX_STATES:,} states (the "
+            "default 8x8 grid with 2 computers, or a smaller grid or fewer computers)"
+        )
     for team in TEAMS:
         learner = args.of(team, "learner")
         demos = args.of(team, "demos")
@@ -276,7 +286,7 @@ def _evaluate(state: _State, config: PursuitConfig, args: TeamsArgs, progress: b
 
 def exact_possible(config: PursuitConfig) -> bool:
     """Whether :func:`~apprentice.envs.pursuit.best_response` solves this game."""
-    return config.n_humans == 1 and not config.random_goals and n_states(config) <= MAX_STATES
+    return unsolvable(config) is None
 
 
 def _starts(config: PursuitConfig, games: int) -> np.ndarray:
@@ -427,6 +437,10 @@ def train_teams(
                 f"{folder.path / 'args.json'}: not the arguments of a teams run ({exc})"
             ) from exc
         args = dataclasses.replace(kept, rounds=max(args.rounds, kept.rounds))
+        reason = unsolvable(args.config()) if args.exact else None
+        if reason is not None:  # a run started before --exact was checked: resume it without
+            warnings.warn(Note(f"--exact is dropped for this run: {reason}"), stacklevel=2)
+            args = dataclasses.replace(args, exact=False)
     config = _check(args)
     if not resume:
         folder.check_new(overwrite=overwrite)

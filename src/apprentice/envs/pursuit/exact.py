@@ -344,6 +344,26 @@ def n_states(config: PursuitConfig) -> int:
     return int((2**config.n_computers - 1) * poses ** (1 + config.n_computers) + poses)
 
 
+def unsolvable(config: PursuitConfig) -> str | None:
+    """Why :func:`best_response` cannot solve ``config`` exactly; None when it can.
+
+    It solves one human with a fixed goal against any computer team, up to :data:`MAX_STATES`
+    states (:func:`n_states`: the default 8x8 game with 2 computers has 50.3M).
+    """
+    if config.n_humans != 1 or config.random_goals:
+        return (
+            "the exact solver handles one human with a fixed goal, and this game has "
+            f"{config.n_humans} humans{' and random goals' if config.random_goals else ''}"
+        )
+    states = n_states(config)
+    if states > MAX_STATES:
+        return (
+            f"this game has {states:,} states, more than the {MAX_STATES:,} solved exactly "
+            "(the default 8x8 game with 2 computers has 50.3M)"
+        )
+    return None
+
+
 def best_response(
     config: PursuitConfig | None = None,
     computer: object = None,
@@ -363,17 +383,12 @@ def best_response(
         progress: show a progress bar over the steps.
     """
     cfg = config if config is not None else PursuitConfig()
-    if cfg.n_humans != 1 or cfg.random_goals:
+    reason = unsolvable(cfg)
+    if reason is not None:
         raise UserError(
-            "best_response: exact for one human with a fixed goal; this game has "
-            f"{cfg.n_humans} humans{' and random goals' if cfg.random_goals else ''}"
-        )
-    states = n_states(cfg)
-    if states > MAX_STATES:
-        raise UserError(
-            f"best_response: this game has {states:,} states, more than the {MAX_STATES:,} "
-            "solved exactly (the default 8x8 game with 2 computers has 50.3M); use a smaller "
-            "grid or fewer computers, or estimate by training a human team against it"
+            f"best_response: {reason}; give it such a game (n_humans=1, fixed goals, a grid "
+            "and computer team no larger than the default), or estimate by training a human "
+            "team against it"
         )
     player = team_player(cfg, "computer", computer)
     if player.draws_at_start:
@@ -383,4 +398,4 @@ def best_response(
     return BestResponse(cfg, player.name, values, history, solver)
 
 
-__all__ = ["MAX_STATES", "BestResponse", "best_response", "n_states"]
+__all__ = ["MAX_STATES", "BestResponse", "best_response", "n_states", "unsolvable"]
