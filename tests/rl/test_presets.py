@@ -88,6 +88,35 @@ def test_resolve_picks_the_best_learner_then_the_asked_one_then_safe_defaults():
         presets.resolve("LunarLander-v3", None, "fast", action_space=discrete, horizon=1000)
 
 
+def test_a_measured_score_is_quoted_only_for_the_env_settings_it_was_measured_with():
+    game = "apprentice/PursuitEvasion-v0"
+    default = choose_preset(game, None, "auto")
+    assert default.env_changes == () and "scored 0.582 here" in default.line()
+    # train teams' first round: Team Human against chase on the default game, said out loud
+    same = choose_preset(game, None, "auto", {"team": "human", "computer": "chase"})
+    assert same.env_changes == () and "scored 0.582 here" in same.line()
+    for env_kwargs, changes in (
+        ({"team": "computer", "human": "evader"}, ("team=computer",)),
+        ({"width": 12, "team": "human"}, ("width=12",)),
+    ):
+        other = choose_preset(game, None, "auto", env_kwargs)
+        assert other.env_changes == changes
+        line = other.line()
+        assert "0.582" not in line
+        assert "tuned on the default game for Team Human" in line
+        assert f"no score measured for this setting ({', '.join(changes)})" in line
+    # any env with a config of its rules: a setting at its own value changes nothing
+    car = choose_preset("apprentice/SensorCar-v0", None, "auto", {"speed": 3.0})
+    assert car.env_changes == () and "scored 286.1 here" in car.line()
+    car = choose_preset("apprentice/SensorCar-v0", None, "auto", {"speed": 4.0})
+    assert car.env_changes == ("speed=4.0",) and "286.1" not in car.line()
+    # an env without one: every setting given is a change
+    pole = choose_preset("CartPole-v1", None, "auto", {"sutton_barto_reward": True})
+    assert pole.env_changes == ("sutton_barto_reward=True",)
+    line = pole.line()
+    assert "scored" not in line and "tuned on the env's defaults, with no score measured" in line
+
+
 def test_safe_budget_follows_the_horizon_within_bounds():
     assert presets.default_budget("ppo", 500) == 500_000
     assert presets.default_budget("ppo", 10) == 100_000

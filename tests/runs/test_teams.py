@@ -199,8 +199,13 @@ def test_cli_train_teams(tmp_path, capsys):
     with pytest.raises(SystemExit) as exit_:
         main(argv)
     assert exit_.value.code == 0
-    text = capsys.readouterr().out
+    captured = capsys.readouterr()
+    text = captured.out
     assert "round 1: Team Human" in text and "matrix.png" in text
+    # the PPO preset's score is of the default 8x8 game: not quoted for this 6x6 one
+    assert "preset: apprentice/PursuitEvasion-v0/ppo" in captured.err
+    assert "scored" not in captured.err
+    assert "no score measured for this setting (width=6, height=6)" in captured.err
     with pytest.raises(SystemExit) as exit_:
         main([*argv[:4], "--opponent", "average"])
     assert exit_.value.code == 2

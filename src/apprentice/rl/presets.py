@@ -13,6 +13,10 @@ Each file holds one table per env id (and a ``default`` table for tasks it has n
     score = 251.0
     seeds = 3
     command = "python benchmarks/experts.py --env LunarLander-v3 --algo ppo"
+    setting = "LunarLander-v3's defaults"  # what the score is of (default: the env's defaults)
+
+The measured score is of the env's own settings: a run that changes them (``--env-set``,
+:attr:`Preset.env_changes`) is told that no score was measured for its setting instead.
 
 A ``default`` table has ``steps_per_step_limit``, ``min_steps`` and ``max_steps`` instead of
 ``steps``: the budget follows the task's horizon (its ``max_episode_steps``).
@@ -55,7 +59,11 @@ class Preset:
     reference: float | None = None
     """The published score of the source, when there is one."""
     measured: dict[str, Any] = field(default_factory=dict)
-    """What it scored here: ``score``, ``seeds``, ``command``."""
+    """What it scored here: ``score``, ``seeds``, ``command``, and ``setting``: what the score
+    is of, in words (the env's own settings; ``the env's defaults`` when not given)."""
+    env_changes: tuple[str, ...] = ()
+    """The env settings of the run that differ from the env's own, ``KEY=VALUE``
+    (``--env-set``): the measured score is not of this setting, and is not quoted."""
 
     def overrides(self) -> tuple[str, ...]:
         """The settings as ``FIELD=VALUE`` items (what ``--set`` takes)."""
@@ -65,7 +73,13 @@ class Preset:
         """One line for the terminal: which settings, from where, and what they scored here."""
         out = f"preset: {self.name} ({self.steps:,} steps) from {self.source}"
         score = self.measured.get("score")
-        if score is not None:
+        if score is not None and self.env_changes:
+            setting = self.measured.get("setting", "the env's defaults")
+            out += (
+                f"; tuned on {setting}, with no score measured for this setting "
+                f"({', '.join(self.env_changes)})"
+            )
+        elif score is not None:
             out += f"; scored {score:g} here"
             if self.measured.get("seeds"):
                 out += f" (mean of {self.measured['seeds']} seeds)"

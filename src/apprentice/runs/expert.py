@@ -10,7 +10,7 @@ from __future__ import annotations
 import dataclasses
 import time
 import warnings
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -73,7 +73,9 @@ def choose_preset(
 
     Looks at one copy of the env for its action space (the safe default's learner) and its
     ``max_episode_steps`` (the safe default's budget); observation standardisation, part of
-    the safe defaults, is dropped for observations that are not vectors.
+    the safe defaults, is dropped for observations that are not vectors. A preset's measured
+    score is of the env's own settings: ``env_kwargs`` that change them are the preset's
+    :attr:`~apprentice.rl.presets.Preset.env_changes` (see :func:`env_changes`).
     """
     if algo is not None:
         registry.learner(algo)  # an unknown name is an error before any env is made
@@ -84,6 +86,8 @@ def choose_preset(
             env_id, algo, preset, action_space=env.single_action_space, horizon=horizon
         )
         obs = env.single_observation_space
+        if chosen.measured and env_kwargs:
+            chosen = dataclasses.replace(chosen, env_changes=env_changes(env_id, env, env_kwargs))
     finally:
         env.close()
     vector = isinstance(obs, spaces.Box) and image_layout(obs) is None
@@ -91,6 +95,40 @@ def choose_preset(
         settings = {k: v for k, v in chosen.settings.items() if k != "normalize_obs"}
         chosen = dataclasses.replace(chosen, settings=settings)
     return chosen
+
+
+def _rules(env: Any) -> Any:
+    """The config dataclass holding an env's rules (the pursuit game's), else None."""
+    base = env.unwrapped
+    copies = getattr(base, "envs", None)
+    if isinstance(copies, list | tuple) and copies:
+        base = copies[0].unwrapped
+    config = getattr(base, "config", None)
+    is_config = dataclasses.is_dataclass(config) and not isinstance(config, type)
+    return config if is_config else None
+
+
+def env_changes(env_id: str, env: Any, env_kwargs: Mapping[str, Any]) -> tuple[str, ...]:
+    """The settings of ``env`` (``env_id`` made with ``env_kwargs``) unlike ``env_id``'s own.
+
+    An env whose rules are one config dataclass (``env.unwrapped.config``: the pursuit game's
+    :class:`~apprentice.envs.pursuit.PursuitConfig`) is compared field by field with the
+    config of ``env_id`` made without them, so a setting given at its own value (``team=human``)
+    changes nothing; any other keyword argument counts as a change. ``KEY=VALUE`` each.
+    """
+    mine = _rules(env)
+    if mine is None:
+        return tuple(f"{k}={v}" for k, v in env_kwargs.items())
+    own = make_vec(env_id, 1)
+    try:
+        theirs = _rules(own)
+    finally:
+        own.close()
+    names = [f.name for f in dataclasses.fields(mine) if f.init]
+    if type(theirs) is not type(mine):
+        names = []
+    changed = [f"{n}={getattr(mine, n)}" for n in names if getattr(mine, n) != getattr(theirs, n)]
+    return (*changed, *(f"{k}={v}" for k, v in env_kwargs.items() if k not in names))
 
 
 def new_learner(
