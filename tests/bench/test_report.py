@@ -5,10 +5,12 @@ from __future__ import annotations
 import base64
 import re
 from pathlib import Path
+from typing import Any
 
 import numpy as np
+import pytest
 
-from apprentice.bench import Store, load_suite
+from apprentice.bench import Store, load_suite, report
 from apprentice.bench.suite import Cell
 from test_cli import assert_user_error, run_cli
 
@@ -68,6 +70,42 @@ def test_report_writes_markdown_and_a_self_contained_page(tmp_path: Path) -> Non
     images = re.findall(r'src="data:image/png;base64,([A-Za-z0-9+/=]+)"', page)
     assert len(images) == 3 and all(base64.b64decode(i)[:4] == b"\x89PNG" for i in images)
     assert "<table>" in page and "http" not in page.split("<body>")[1]  # nothing fetched
+
+
+@pytest.mark.parametrize("n_tasks", [1, 4])
+def test_every_figure_title_lies_inside_its_saved_figure(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, n_tasks: int
+) -> None:
+    fill(tmp_path)
+    store = Store(tmp_path)
+    suite = store.suite()
+    assert suite is not None
+    names = ["CartPole-v1", "apprentice/ContinuingHalfCheetah-v5", "Walker2d-v5", "Ant-v5"]
+    records = [  # the quick grid's one task as n_tasks tasks, one panel each
+        {**r, "key": f"{r['key']}-{i}", "cell": {**r["cell"], "task": name}}
+        for r in store.records()
+        for i, name in enumerate(names[:n_tasks])
+    ]
+    titles: list[list[tuple[str, Any]]] = []
+    real = report._png
+
+    def keep(fig: Any) -> bytes:
+        fig.canvas.draw()  # the layout savefig draws: where each title is, and the figure's box
+        renderer = fig.canvas.get_renderer()
+        texts = [fig._suptitle, *(ax.title for ax in fig.axes)]
+        boxes = [(t.get_text(), t.get_window_extent(renderer)) for t in texts if t and t.get_text()]
+        titles.append([*boxes, ("figure", fig.bbox)])
+        return real(fig)
+
+    monkeypatch.setattr(report, "_png", keep)
+    built = report.build(suite, records)
+    assert "score_vs_demos.png" in built.figures  # the figure that cut its title (one panel)
+    assert len(titles) == len(built.figures)
+    for boxes in titles:
+        *texts, (_, inside) = boxes
+        for text, box in texts:
+            assert inside.x0 <= box.x0 and box.x1 <= inside.x1, text
+            assert inside.y0 <= box.y0 and box.y1 <= inside.y1, text
 
 
 def test_report_of_a_folder_without_a_run_is_an_error(tmp_path: Path) -> None:
