@@ -84,9 +84,12 @@ def evaluate_policy(
     """
     check(args, plot=plot, render=render)
     chosen = metric(args.metrics)
-    with make(args.env, **args.env_kwargs) as probe:
+    with make(args.env, **args.env_kwargs) as probe:  # a scripted expert is built for it
         spaces = (probe.observation_space, probe.action_space)
-    policy = resolve_expert(args.policy, *spaces, seed=args.seed)
+        policy = resolve_expert(args.policy, *spaces, seed=args.seed, env=probe)
+        expert = None
+        if args.expert is not None:
+            expert = resolve_expert(args.expert, *spaces, seed=args.seed, env=probe)
 
     def measure(of: Any, deterministic: bool) -> Measured:
         return chosen.measure(
@@ -106,8 +109,7 @@ def evaluate_policy(
     refs = None
     if args.random_return is not None and args.expert_return is not None:
         refs = References(random=args.random_return, expert=args.expert_return)
-    elif args.expert is not None:  # the random policy samples; the expert acts as asked
-        expert = resolve_expert(args.expert, *spaces, seed=args.seed)
+    elif expert is not None:  # the random policy samples; the expert acts as asked
         random = RandomPolicy(*spaces, seed=args.seed)
         refs = References(
             random=headline(random, False), expert=headline(expert, args.deterministic)

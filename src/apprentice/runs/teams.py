@@ -13,10 +13,11 @@ round (and finishes an interrupted RL round from its checkpoint), and can add ro
 After every round its policy plays 1,000 new games (game ``i`` reset with seed
 :data:`~apprentice.envs.pursuit.envs.EVAL_SEED` ``+ i``, most likely actions) against every
 policy of the other team so far: the win-rate matrix, written as ``matrix.md`` and the heat map
-``matrix.png``. With ``exact``, where the game allows (one human, the default game's size), each
-computer policy's exploitability (Team Human's exact best response's win rate against it over
-the same starts, :func:`~apprentice.envs.pursuit.best_response`) is reported, and each human
-policy's win rate as a fraction of it.
+``matrix.png``. With ``exact``, each computer policy's exploitability (Team Human's exact best
+response's win rate against it over the same starts, :func:`~apprentice.envs.pursuit.best_response`)
+is reported, and each human policy's win rate as a fraction of it; a game the solver cannot
+solve (more than one human, random goals, more states than the default game's size allows:
+:func:`~apprentice.envs.pursuit.exact.unsolvable`) is refused before anything is trained.
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import time
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -32,13 +34,14 @@ import numpy as np
 from gymnasium import spaces
 
 from apprentice import registry
+from apprentice._fs import read_json
 from apprentice.data import Dataset, Trajectory, load_dataset
 from apprentice.envs.pursuit import PursuitConfig, PursuitVectorEnv
 from apprentice.envs.pursuit.envs import EVAL_SEED, play_games
-from apprentice.envs.pursuit.exact import MAX_STATES, best_response, n_states
+from apprentice.envs.pursuit.exact import MAX_STATES, best_response, unsolvable
 from apprentice.envs.pursuit.game import observation_bounds
 from apprentice.envs.pursuit.players import ego_observations, ego_space, team_player, team_size
-from apprentice.errors import DataError, UserError
+from apprentice.errors import DataError, Note, UserError
 from apprentice.runs.expert import ExpertArgs, train_expert
 from apprentice.runs.folder import RunFolder
 from apprentice.runs.imitation import ImitationArgs, train_imitation
@@ -90,7 +93,8 @@ class TeamsArgs:
     eval_games: int = 1000
     """New games per pair of policies in the win-rate matrix."""
     exact: bool = False
-    """Solve each computer policy's exact best response (exploitability), where the game allows."""
+    """Solve each computer policy's exact best response (exploitability); refused for a game the
+    solver cannot solve (:func:`~apprentice.envs.pursuit.exact.unsolvable`)."""
     warm_start: bool = True
     """A team's RL learner carries on from its previous round (weights, optimizer, observation
     statistics) against the new opponent; False: every round trains from scratch."""
@@ -123,6 +127,13 @@ def _check(args: TeamsArgs) -> PursuitConfig:
         if value not in allowed:
             raise UserError(f"{name} {value!r}: give one of {', '.join(allowed)}")
     config = args.config()
+    reason = unsolvable(config) if args.exact else None
+    if reason is not None:
+        raise UserError(
+            f"--exact: {reason}; drop --exact, or play a game it solves: one human "
+            f"(--env-set n_humans=1) with fixed goals, at most {MAX_STATES:,} states (the "
+            "default 8x8 grid with 2 computers, or a smaller grid or fewer computers)"
+        )
     for team in TEAMS:
         learner = args.of(team, "learner")
         demos = args.of(team, "demos")
@@ -211,14 +222,9 @@ class _State:
     def __init__(self, folder: RunFolder, args: TeamsArgs) -> None:
         self.folder = folder
         file = folder.path / STATE
-        data: dict[str, Any] = {}
-        if file.is_file():
-            try:
-                data = json.loads(file.read_text())
-            except json.JSONDecodeError as exc:
-                raise DataError(
-                    f"{file}: unreadable ({exc}); start again with --overwrite"
-                ) from exc
+        data: Any = read_json(file, hint="start again with --overwrite") if file.is_file() else {}
+        if not isinstance(data, dict):
+            raise DataError(f"{file}: not a teams run's state; start again with --overwrite")
         self.rounds: list[dict[str, Any]] = list(data.get("rounds", []))
         self.players: dict[str, list[dict[str, Any]]] = data.get("players") or {
             "human": [{"name": args.human_start, "path": args.human_start, "round": 0}],
@@ -274,7 +280,7 @@ def _evaluate(state: _State, config: PursuitConfig, args: TeamsArgs, progress: b
 
 def exact_possible(config: PursuitConfig) -> bool:
     """Whether :func:`~apprentice.envs.pursuit.best_response` solves this game."""
-    return config.n_humans == 1 and not config.random_goals and n_states(config) <= MAX_STATES
+    return unsolvable(config) is None
 
 
 def _starts(config: PursuitConfig, games: int) -> np.ndarray:
@@ -425,6 +431,10 @@ def train_teams(
                 f"{folder.path / 'args.json'}: not the arguments of a teams run ({exc})"
             ) from exc
         args = dataclasses.replace(kept, rounds=max(args.rounds, kept.rounds))
+        reason = unsolvable(args.config()) if args.exact else None
+        if reason is not None:  # a run started before --exact was checked: resume it without
+            warnings.warn(Note(f"--exact is dropped for this run: {reason}"), stacklevel=2)
+            args = dataclasses.replace(args, exact=False)
     config = _check(args)
     if not resume:
         folder.check_new(overwrite=overwrite)
