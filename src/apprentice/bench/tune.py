@@ -144,8 +144,7 @@ def train_trial(
     chosen = {**plan.base, **settings}
     overrides = _items(chosen)
     learner, _ = new_learner(plan.env, plan.algo, "auto", overrides, seed)
-    if hasattr(learner.config, "threads"):
-        learner.config = dataclasses.replace(learner.config, threads=1)
+    learner.config = dataclasses.replace(learner.config, threads=1)
     state: dict[str, Any] = {"last": 0, "best": -math.inf, "reached": None, "eval_s": 0.0}
     start = time.perf_counter()
 

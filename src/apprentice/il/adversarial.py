@@ -183,7 +183,7 @@ def build_generator(
     learns to swing.
     """
     cls = registry.learner(config.generator)
-    gen_config = cls.config_class()
+    gen_config: Any = cls.config_class()  # normalize_obs and ent_coef where it has them
     vector = isinstance(observation_space, gym.spaces.Box) and len(observation_space.shape) == 1
     if config.normalize_obs and vector and hasattr(gen_config, "normalize_obs"):
         gen_config = dataclasses.replace(gen_config, normalize_obs=True)
@@ -240,10 +240,9 @@ class Adversarial(ABC):
                 raise UserError(
                     f"{type(self).__name__}: {type(learner).__name__} has no entropy weight (ent_coef)"
                 )
-            learner.config = dataclasses.replace(
-                learner.config, ent_coef=self.config.entropy_weight
-            )
-        self.gamma = float(getattr(self.learner.config, "gamma", 0.99))
+            has_entropy: Any = learner.config
+            learner.config = dataclasses.replace(has_entropy, ent_coef=self.config.entropy_weight)
+        self.gamma = self.learner.config.gamma
         self.adversary = adversary if adversary is not None else self.build_adversary()
         """The discriminator (its networks, the absorbing state's logit, its optimizer)."""
         self.start_policy: Policy | None = None
@@ -404,7 +403,7 @@ def _trainer(cls: type[Adversarial]) -> Callable[[AdversarialConfig, Task], Trai
         obs_space = task.demos.metadata.observation_space
         learner = task.learner or build_generator(config, task.seed, obs_space)
         log_dir = None if task.log is None or task.log.log_dir is None else str(task.log.log_dir)
-        env = make_vec(task.env_id, int(getattr(learner.config, "n_envs", 1)), **task.env_kwargs)
+        env = make_vec(task.env_id, learner.config.n_envs, **task.env_kwargs)
         try:
             result = cls.train(
                 env,

@@ -589,9 +589,7 @@ def offpolicy_trainer(
             )
             run = cls(task.demos, config, learner=learner, seed=task.seed)
         log_dir = None if task.log is None or task.log.log_dir is None else str(task.log.log_dir)
-        env = make_vec(
-            task.env_id, int(getattr(run.learner.config, "n_envs", 1)), **task.env_kwargs
-        )
+        env = make_vec(task.env_id, run.learner.config.n_envs, **task.env_kwargs)
         last = [run.learner.env_steps]
 
         def checkpoint(learner: Learner, metrics: dict[str, float]) -> bool | None:

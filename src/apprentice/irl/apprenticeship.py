@@ -779,13 +779,13 @@ class _SampledProblem:
 
     def solve(self, w: np.ndarray, seed: int) -> Policy:
         learner = self.make_learner(seed)
-        gamma = getattr(learner.config, "gamma", None)
-        if gamma is not None and not np.isclose(gamma, self.discount):
+        gamma = learner.config.gamma
+        if not np.isclose(gamma, self.discount):
             raise UserError(
                 f"apprenticeship: the learner's gamma ({gamma}) differs from the discount of the "
                 f"feature expectations ({self.discount}); make them equal"
             )
-        vec = self._vector_env(int(getattr(learner.config, "n_envs", 1)))
+        vec = self._vector_env(learner.config.n_envs)
         return learner.learn(
             vec,
             self.cfg.rl_steps,
@@ -818,7 +818,7 @@ def _learner_factory(
     if learner is None:
         cls = registry.learner(cfg.learner)
         config = cls.config_class()
-        if cfg.discount is not None and hasattr(config, "gamma"):
+        if cfg.discount is not None:
             config = dataclasses.replace(config, gamma=cfg.discount)
         learner = config
     if isinstance(learner, Learner):
@@ -833,7 +833,7 @@ def _learner_factory(
                 f"apprenticeship: the learner function returned a {type(probe).__name__}, not a "
                 "Learner"
             )
-        return learner, getattr(probe.config, "gamma", None)
+        return learner, probe.config.gamma
     matches = [
         registry.learner(a.name)
         for a in registry.algorithms("learner")
@@ -845,7 +845,7 @@ def _learner_factory(
             f"function seed -> Learner, got {type(learner).__name__}"
         )
     cls, config = matches[0], learner
-    return (lambda seed: cls(config, seed=seed)), getattr(config, "gamma", None)
+    return (lambda seed: cls(config, seed=seed)), config.gamma
 
 
 def _known_mdp(env: Any) -> TabularMDP | None:

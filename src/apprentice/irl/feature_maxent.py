@@ -211,7 +211,7 @@ def feature_maxent(
         raise UserError("feature_maxent: a BC warm start needs the demos as a Dataset")
     phi = env_features(cfg.features) if features is None else features
     rl = _learner(learner, cfg, seed)
-    gamma = float(getattr(rl.config, "gamma", 0.99))
+    gamma = rl.config.gamma
     mu_e = feature_counts(demos, gamma)
     wrap = functools.partial(FeatureReward, features=phi, weights=np.zeros(len(mu_e)))
     venv = make_vec(env_id, cfg.n_envs, vectorization_mode=cfg.vectorization, wrappers=[wrap])

@@ -51,8 +51,9 @@ from apprentice.errors import UserError
 from apprentice.nn.networks import check_network_fields
 from apprentice.nn.q_policy import QPolicy
 from apprentice.nn.state import generator_tensor, load_optimizer_tensors, optimizer_tensors
-from apprentice.registry import Kind, register
+from apprentice.registry import register
 from apprentice.rl.common import RewardFn, RolloutCollector
+from apprentice.rl.learner import LearnerConfig
 from apprentice.rl.replay import (
     CriticObjectives,
     OffPolicyLearner,
@@ -67,7 +68,7 @@ DQNObjective = Callable[["DQN", dict[str, np.ndarray]], tuple[torch.Tensor, torc
 
 
 @dataclass(frozen=True, kw_only=True)
-class DQNConfig:
+class DQNConfig(LearnerConfig):
     """DQN settings; the defaults are the rl-zoo's CartPole-v1 ones on 4 env copies.
 
     DQN on CartPole is seed-sensitive with them (as in stable-baselines3): after 60k steps,
@@ -76,8 +77,6 @@ class DQNConfig:
     """
 
     algo: ClassVar[str] = "dqn"
-    kind: ClassVar[Kind] = "learner"
-
     n_envs: int = 4
     """Environment copies stepped together (when the learner makes the env from an id)."""
     learning_rate: float = 2.3e-3
@@ -119,6 +118,7 @@ class DQNConfig:
     for CNNs."""
 
     def __post_init__(self) -> None:
+        super().__post_init__()
         check_fields(
             self,
             positive=(

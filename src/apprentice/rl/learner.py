@@ -25,9 +25,9 @@ import uuid
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
-from dataclasses import asdict
+from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Any, ClassVar
+from typing import Any, ClassVar, Literal
 
 import gymnasium as gym
 import numpy as np
@@ -35,8 +35,9 @@ import torch
 from gymnasium.vector import VectorEnv
 
 from apprentice._fs import replace_folder
-from apprentice.config import config_from_json
+from apprentice.config import check_fields, config_from_json
 from apprentice.errors import DataError, UserError
+from apprentice.nn.networks import check_network_fields
 from apprentice.nn.policy import Policy, load_policy
 from apprentice.progress import Progress
 from apprentice.rl.common import RewardFn, as_vector_env, check_spaces
@@ -51,15 +52,48 @@ TENSORS_FILE = "learner.safetensors"
 POLICY_DIR = "policy"
 
 
+@dataclass(frozen=True, kw_only=True)
+class LearnerConfig:
+    """The settings every RL learner has; each learner's config adds its own (and its defaults)."""
+
+    algo: ClassVar[str]
+    """The algorithm's name (each learner's config sets its own)."""
+    kind: ClassVar[Literal["learner"]] = "learner"
+    """An RL learner (:data:`apprentice.registry.Kind`)."""
+
+    n_envs: int = 1
+    """Environment copies stepped together (when the learner makes the env from an id)."""
+    gamma: float = 0.99
+    """Discount factor."""
+    learning_rate: float = 3e-4
+    """Optimizer step size."""
+    hidden_sizes: tuple[int, ...] = (64, 64)
+    """Hidden layer widths of the learner's MLPs (vector observations)."""
+    activation: str = "tanh"
+    """MLP activation."""
+    threads: int = 0
+    """Torch threads while training; 0: the learner's choice (one for small MLPs)."""
+
+    def __post_init__(self) -> None:
+        check_fields(
+            self,
+            positive=("n_envs", "learning_rate"),
+            unit=("gamma",),
+            nonnegative=("threads",),
+        )
+        check_network_fields(self)
+
+
 class Learner(ABC):
     """Base of every RL learner; subclasses implement ``_build``, ``collect`` and ``update``."""
 
-    config_class: ClassVar[type[Any]]
+    config_class: ClassVar[type[LearnerConfig]]
     """The algorithm's config class; its ``algo`` names the algorithm."""
+    config: LearnerConfig
 
     def __init__(
         self,
-        config: Any = None,
+        config: LearnerConfig | None = None,
         *,
         seed: int = 0,
         observation_space: gym.Space[Any] | None = None,
@@ -151,7 +185,7 @@ class Learner(ABC):
         """
         if env is self.env and self.env is not None:
             return self.env
-        vec = as_vector_env(env, getattr(self.config, "n_envs", 1))
+        vec = as_vector_env(env, self.config.n_envs)
         if self._policy is None:
             self._build(vec.single_observation_space, vec.single_action_space)
         check_spaces(vec, self.policy.observation_space, self.policy.action_space)
@@ -229,7 +263,7 @@ class Learner(ABC):
 
         Automatic: see :func:`auto_threads`.
         """
-        n = int(getattr(self.config, "threads", 0))
+        n = self.config.threads
         if n > 0:
             return n
         arch = getattr(self._policy, "architecture", {"network": "mlp"})

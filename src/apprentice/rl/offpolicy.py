@@ -35,9 +35,8 @@ from apprentice.errors import UserError
 from apprentice.nn.networks import ACTIVATIONS, check_network_fields, input_dim
 from apprentice.nn.squashed_policy import SquashedPolicy, check_bounded
 from apprentice.nn.state import generator_tensor, load_optimizer_tensors, optimizer_tensors
-from apprentice.registry import Kind
 from apprentice.rl.common import RewardFn, RolloutCollector, RunningMeanStd
-from apprentice.rl.learner import auto_threads
+from apprentice.rl.learner import LearnerConfig, auto_threads
 from apprentice.rl.replay import (
     CriticObjectives,
     Minibatch,
@@ -49,10 +48,8 @@ from apprentice.rl.replay import (
 
 
 @dataclass(frozen=True, kw_only=True)
-class OffPolicyConfig:
+class OffPolicyConfig(LearnerConfig):
     """Settings SAC and TD3 share."""
-
-    kind: ClassVar[Kind] = "learner"
 
     n_envs: int = 1
     """Environment copies stepped together (when the learner makes the env from an id)."""
@@ -82,6 +79,7 @@ class OffPolicyConfig:
     """Torch threads while training; 0: every core for layers 128 wide or more, else one."""
 
     def __post_init__(self) -> None:
+        super().__post_init__()
         check_fields(
             self,
             positive=(

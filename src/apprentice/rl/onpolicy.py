@@ -7,7 +7,7 @@ Each algorithm subclasses :class:`OnPolicyLearner` and writes only its optimizer
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, ClassVar
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -20,7 +20,6 @@ from apprentice.errors import UserError
 from apprentice.nn.networks import build_network, check_network_fields
 from apprentice.nn.state import generator_tensor, load_optimizer_tensors, optimizer_tensors
 from apprentice.nn.torch_policy import TorchPolicy
-from apprentice.registry import Kind
 from apprentice.rl.common import (
     FlatParams,
     RewardFn,
@@ -33,14 +32,12 @@ from apprentice.rl.common import (
     policy_sampler,
     schedule,
 )
-from apprentice.rl.learner import Learner
+from apprentice.rl.learner import Learner, LearnerConfig
 
 
 @dataclass(frozen=True, kw_only=True)
-class OnPolicyConfig:
+class OnPolicyConfig(LearnerConfig):
     """Settings every on-policy learner has."""
-
-    kind: ClassVar[Kind] = "learner"
 
     n_envs: int = 8
     """Environment copies stepped together (when the learner makes the env from an id)."""
@@ -77,6 +74,7 @@ class OnPolicyConfig:
     for CNNs."""
 
     def __post_init__(self) -> None:
+        super().__post_init__()
         check_fields(
             self,
             positive=("n_envs", "n_steps", "learning_rate"),

@@ -257,7 +257,7 @@ def train_expert(
         if chosen is not None
         else (folder.saved_args() or {}).get("preset", "auto"),
     )
-    n_envs = int(getattr(learner.config, "n_envs", 1))
+    n_envs = learner.config.n_envs
     vector = fastest_vectorization(args.env, n_envs, "sync" if wrappers else args.vectorize)
     kwargs = dict(args.env_kwargs or (folder.saved_args() or {}).get("env_kwargs") or {})
     run_args = dataclasses.replace(run_args, env_kwargs=kwargs)
