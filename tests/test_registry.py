@@ -38,9 +38,14 @@ def train_toy(config: ToyConfig, task: Task) -> Trained:
     )
 
 
+TOY_EXAMPLE = registry.Example(env="CartPole-v1", expert="scripted:cartpole")
+
+
 @pytest.fixture
 def toy() -> Iterator[registry.Algorithm]:
-    entry = registry.register(ToyConfig, make=train_toy, summary="A toy that learns nothing.")
+    entry = registry.register(
+        ToyConfig, make=train_toy, summary="A toy that learns nothing.", example=TOY_EXAMPLE
+    )
     yield entry
     registry.unregister("toy")
 
@@ -80,7 +85,7 @@ def test_a_config_must_name_its_algorithm_and_kind() -> None:
 
     for config in (Nameless, Kindless, Inherits):
         with pytest.raises(TypeError):
-            registry.register(config, make=train_toy, summary="")
+            registry.register(config, make=train_toy, summary="", example=TOY_EXAMPLE)
     assert "x" not in registry.names()
 
 

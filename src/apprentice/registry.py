@@ -113,6 +113,46 @@ class Trained:
 
 
 @dataclass(frozen=True, kw_only=True)
+class Example:
+    """A small run of an algorithm: a task it learns and a budget of about a second.
+
+    ``apprentice train ALGO --help`` (``expert train`` for learners) shows it as a command, and
+    the conformance test runs it for every registered algorithm: the same seed gives the same
+    policy, a saved policy (and reward) loads and acts the same, and a resumable run stopped
+    halfway and continued ends where an uninterrupted one does.
+    """
+
+    env: str
+    """The task (an env id)."""
+    steps: int | None = None
+    """Env steps: a learner's, or the RL learner's in the loop (None: the algorithm's own)."""
+    settings: tuple[str, ...] = ()
+    """``FIELD=VALUE`` items (``learner.FIELD=VALUE`` for the RL learner in the loop)."""
+    expert: str | None = None
+    """Imitation and reward learners: who demonstrates (``scripted:NAME``)."""
+    demos: int = 2
+    """Episodes demonstrated."""
+    features: str | None = None
+    """Features the demonstrations record (``demos collect --features``)."""
+
+    def command(self, algo: str, kind: Kind) -> str:
+        """The example as ``apprentice`` command lines."""
+        sets = "".join(f" --set {item}" for item in self.settings)
+        steps = "" if self.steps is None else f" --steps {self.steps}"
+        if kind == "learner":
+            return (
+                f"apprentice expert train {self.env} --algo {algo}{steps}{sets} --out runs/{algo}"
+            )
+        feats = "" if self.features is None else f" --features {self.features}"
+        return (
+            f"apprentice demos collect {self.expert} {self.env} --episodes {self.demos}{feats} "
+            f"--out demos/{algo}\n"
+            f"apprentice train {algo} --env {self.env} --demos demos/{algo}{steps}{sets} "
+            f"--out runs/{algo}"
+        )
+
+
+@dataclass(frozen=True, kw_only=True)
 class Algorithm:
     """One registered algorithm (see the module docstring)."""
 
@@ -142,6 +182,8 @@ class Algorithm:
     presets: Mapping[str, tuple[str, ...]] = field(default_factory=dict)
     """Settings made for a task (``--preset NAME``): ``FIELD=VALUE`` items applied before
     ``--set``."""
+    example: Example
+    """A small run of it (:class:`Example`)."""
 
     @property
     def name(self) -> str:
@@ -170,6 +212,7 @@ def register(
     resumable: bool = False,
     on_policy: bool = False,
     presets: Mapping[str, tuple[str, ...]] | None = None,
+    example: Example,
 ) -> Algorithm:
     """Register the algorithm whose config class is ``config``; return its entry.
 
@@ -196,6 +239,7 @@ def register(
         resumable=resumable,
         on_policy=on_policy,
         presets=dict(presets or {}),
+        example=example,
     )
     _ALGORITHMS[name] = entry
     return entry

@@ -50,7 +50,7 @@ from apprentice.il.bc import BCConfig, check_bc, warm_start
 from apprentice.nn.networks import check_network_fields
 from apprentice.nn.policy import Policy
 from apprentice.nn.torch_policy import TorchPolicy
-from apprentice.registry import Algorithm, Kind, Task, Trained, register
+from apprentice.registry import Algorithm, Example, Kind, Task, Trained, register
 from apprentice.rewards.adversary import Adversary, demo_network, distinct_observations, take_rows
 from apprentice.rewards.discriminator import REWARD_FORMS, Discriminator
 from apprentice.rewards.learned import LearnedReward
@@ -431,7 +431,11 @@ def _trainer(cls: type[Adversarial]) -> Callable[[AdversarialConfig, Task], Trai
 
 
 def register_adversarial(
-    cls: type[Adversarial], *, summary: str, presets: Mapping[str, tuple[str, ...]] | None = None
+    cls: type[Adversarial],
+    *,
+    summary: str,
+    example: Example,
+    presets: Mapping[str, tuple[str, ...]] | None = None,
 ) -> Algorithm:
     """Register the adversarial algorithm ``cls`` (its config class names it).
 
@@ -446,4 +450,5 @@ def register_adversarial(
         learner=build_generator,
         learner_steps=DEFAULT_STEPS,
         presets=presets,
+        example=example,
     )

@@ -32,6 +32,7 @@ from torch import nn
 
 from apprentice.data.dataset import Dataset
 from apprentice.il.adversarial import Adversarial, AdversarialConfig, register_adversarial
+from apprentice.registry import Example
 from apprentice.rewards.adversary import Adversary, Rows
 from apprentice.rewards.discriminator import Discriminator
 from apprentice.rewards.learned import LearnedReward
@@ -130,4 +131,17 @@ register_adversarial(
     AIRL,
     summary="AIRL (Fu et al. 2018): adversarial inverse RL; its reward g(s) lands in OUT/reward, "
     "ready for `apprentice expert train ENV --reward OUT/reward`.",
+    example=Example(
+        env="CartPole-v1",
+        expert="scripted:cartpole",
+        demos=2,
+        steps=512,
+        settings=(
+            "learner.n_envs=4",
+            "learner.n_steps=32",
+            "learner.batch_size=64",
+            "learner.n_epochs=2",
+            "disc_batch_size=32",
+        ),
+    ),
 )

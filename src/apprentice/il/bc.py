@@ -41,7 +41,7 @@ from apprentice.nn.heads import GaussianHead
 from apprentice.nn.networks import check_network_fields, named_architecture
 from apprentice.nn.torch_policy import TorchPolicy
 from apprentice.progress import Progress
-from apprentice.registry import Kind, Task, Trained, register
+from apprentice.registry import Example, Kind, Task, Trained, register
 from apprentice.rl.common import FlatParams
 from apprentice.rl.learner import auto_threads, torch_threads
 from apprentice.runlog import RunLog
@@ -479,4 +479,7 @@ register(
     summary="Behaviour cloning: supervised learning of the demonstrated actions.",
     check=lambda config, env_id, demos: check_bc(config, demos.metadata),
     presets={"lane-following": IMAGE_PRESET},
+    example=Example(
+        env="CartPole-v1", expert="scripted:cartpole", demos=2, steps=None, settings=("epochs=5",)
+    ),
 )

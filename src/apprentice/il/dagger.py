@@ -32,7 +32,7 @@ from apprentice.il.bc import BC, IMAGE_PRESET, BCConfig, BCReport
 from apprentice.il.interactive import InteractiveResult, RoundCallback, register_rounds, run_rounds
 from apprentice.nn.policy import Policy
 from apprentice.nn.torch_policy import TorchPolicy
-from apprentice.registry import Kind
+from apprentice.registry import Example, Kind
 from apprentice.runlog import RunLog
 
 BETA_SCHEDULES = ("constant", "linear", "exponential")
@@ -166,4 +166,10 @@ register_rounds(
             *(f"bc.{item}" for item in IMAGE_PRESET),
         )
     },
+    example=Example(
+        env="CartPole-v1",
+        expert="scripted:cartpole",
+        demos=2,
+        settings=("rounds=2", "steps_per_round=128", "n_envs=2", "bc.epochs=3"),
+    ),
 )

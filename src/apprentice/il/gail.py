@@ -18,6 +18,7 @@ from apprentice.config import check_fields
 from apprentice.data.dataset import Dataset
 from apprentice.il.adversarial import Adversarial, AdversarialConfig, register_adversarial
 from apprentice.il.bc import IMAGE_PRESET
+from apprentice.registry import Example
 from apprentice.rewards.adversary import Adversary, Rows
 from apprentice.rewards.discriminator import Discriminator, gradient_penalty
 from apprentice.rewards.learned import LearnedReward
@@ -131,4 +132,17 @@ register_adversarial(
             "learner.ent_coef=0",
         )
     },
+    example=Example(
+        env="CartPole-v1",
+        expert="scripted:cartpole",
+        demos=2,
+        steps=512,
+        settings=(
+            "learner.n_envs=4",
+            "learner.n_steps=32",
+            "learner.batch_size=64",
+            "learner.n_epochs=2",
+            "disc_batch_size=32",
+        ),
+    ),
 )

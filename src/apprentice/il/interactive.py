@@ -41,7 +41,7 @@ from apprentice.il.bc import BCReport, check_bc, fit_threads
 from apprentice.nn.policy import Policy, load_policy
 from apprentice.nn.torch_policy import TorchPolicy
 from apprentice.progress import Progress
-from apprentice.registry import Algorithm, Task, Trained, register
+from apprentice.registry import Algorithm, Example, Task, Trained, register
 from apprentice.rl.common import Rollout, RolloutCollector, as_vector_env, check_spaces
 from apprentice.rl.learner import torch_threads
 from apprentice.runlog import RunLog
@@ -402,6 +402,7 @@ def register_rounds(
     run: Callable[..., InteractiveResult],
     *,
     summary: str,
+    example: Example,
     presets: Mapping[str, tuple[str, ...]] | None = None,
 ) -> Algorithm:
     """Register ``run`` (DAgger or SMILe), whose ``config`` class names it.
@@ -417,4 +418,5 @@ def register_rounds(
         needs_expert=True,
         resumable=True,
         presets=presets,
+        example=example,
     )

@@ -50,7 +50,7 @@ from apprentice.envs import make_vec
 from apprentice.errors import UserError
 from apprentice.il.adversarial import checked_config
 from apprentice.nn.policy import Policy
-from apprentice.registry import Kind, Task, Trained, register
+from apprentice.registry import Example, Kind, Task, Trained, register
 from apprentice.rewards.adversary import distinct_observations
 from apprentice.rewards.discriminator import Discriminator
 from apprentice.rewards.learned import LearnedReward
@@ -633,7 +633,7 @@ def offpolicy_trainer(
     return train
 
 
-def register_offpolicy(cls: type[OffPolicyImitation], summary: str) -> None:
+def register_offpolicy(cls: type[OffPolicyImitation], summary: str, example: Example) -> None:
     """Register ``cls``: its learner is built by the run (``--set learner.FIELD=V``)."""
     register(
         cls.config_class,
@@ -642,6 +642,7 @@ def register_offpolicy(cls: type[OffPolicyImitation], summary: str) -> None:
         learner=cls.build_learner,
         learner_steps=DEFAULT_STEPS,
         resumable=True,
+        example=example,
     )
 
 
@@ -649,9 +650,40 @@ register_offpolicy(
     SQIL,
     "SQIL (Reddy et al. 2020): an off-policy learner (DQN for Discrete actions, SAC for Box) "
     "rewarded 1 on demonstrated transitions and 0 on its own.",
+    Example(
+        env="CartPole-v1",
+        expert="scripted:cartpole",
+        demos=2,
+        steps=768,
+        settings=(
+            "learner.learning_starts=128",
+            "learner.train_freq=16",
+            "learner.gradient_steps=4",
+            "learner.batch_size=32",
+            "learner.buffer_size=1024",
+            "learner.hidden_sizes=32",
+            "checkpoint_every=256",
+        ),
+    ),
 )
 register_offpolicy(
     IQLearn,
     "IQ-Learn (Garg et al. 2021): inverse soft-Q learning on DQN or SAC; no discriminator. "
     "The reward it implies lands in OUT/reward.",
+    Example(
+        env="CartPole-v1",
+        expert="scripted:cartpole",
+        demos=2,
+        steps=768,
+        settings=(
+            "learner.learning_starts=128",
+            "learner.train_freq=16",
+            "learner.gradient_steps=4",
+            "learner.batch_size=32",
+            "learner.buffer_size=1024",
+            "learner.hidden_sizes=32",
+            "checkpoint_every=256",
+            "reward_steps=50",
+        ),
+    ),
 )

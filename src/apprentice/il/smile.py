@@ -32,7 +32,7 @@ from apprentice.il.interactive import InteractiveResult, RoundCallback, register
 from apprentice.nn.mixture import MixturePolicy
 from apprentice.nn.policy import Policy
 from apprentice.nn.torch_policy import TorchPolicy
-from apprentice.registry import Kind
+from apprentice.registry import Example, Kind
 from apprentice.runlog import RunLog
 
 
@@ -126,4 +126,10 @@ register_rounds(
     smile,
     summary="Policy aggregation (SMILe, Ross & Bagnell 2010): each round's policy is trained on "
     "that round's labels and blended into a mixture with the previous ones.",
+    example=Example(
+        env="CartPole-v1",
+        expert="scripted:cartpole",
+        demos=2,
+        settings=("rounds=2", "steps_per_round=128", "n_envs=2", "bc.epochs=3"),
+    ),
 )

@@ -84,7 +84,7 @@ from apprentice.envs.tabular import TabularMDP
 from apprentice.errors import UserError
 from apprentice.nn.policy import Policy, RandomPolicy
 from apprentice.progress import Progress
-from apprentice.registry import Curve, Kind, Task, Trained, register
+from apprentice.registry import Curve, Example, Kind, Task, Trained, register
 from apprentice.rewards.state import LinearReward, TableReward
 from apprentice.rl.learner import Learner
 from apprentice.rl.planning import (
@@ -970,4 +970,11 @@ register(
     summary="Apprenticeship learning (Abbeel & Ng 2004): match the demonstrations' feature "
     "expectations (projection or --set method=max-margin); exact on grid worlds, with an RL "
     "learner elsewhere (the features are the observation, as apprentice/SensorCar-v0's).",
+    example=Example(
+        env="apprentice/GridWorld-v0",
+        expert="scripted:gridworld",
+        demos=4,
+        steps=None,
+        settings=("max_iterations=3",),
+    ),
 )

@@ -51,7 +51,7 @@ from apprentice.errors import UserError
 from apprentice.il.bc import BCConfig, check_bc, warm_start
 from apprentice.nn.policy import Policy
 from apprentice.progress import Progress
-from apprentice.registry import Curve, Kind, Task, Trained, register
+from apprentice.registry import Curve, Example, Kind, Task, Trained, register
 from apprentice.rewards.features import (
     FEATURES_KEY,
     EnvFeatures,
@@ -358,4 +358,17 @@ register(
     "headway, crashed); record the demonstrations with `demos collect --features driving`. "
     "The reward lands in OUT/reward, ready for `apprentice expert train ENV --reward OUT/reward`.",
     check=check,
+    example=Example(
+        env="merge-v0",
+        expert="scripted:idm-mobil",
+        demos=2,
+        steps=None,
+        settings=(
+            "iterations=2",
+            "rl_steps=64",
+            "mc_episodes=1",
+            "n_envs=1",
+        ),
+        features="driving",
+    ),
 )

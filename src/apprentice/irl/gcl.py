@@ -56,7 +56,7 @@ import torch
 
 from apprentice.data.dataset import Dataset
 from apprentice.il.adversarial import Adversarial, AdversarialConfig, register_adversarial
-from apprentice.registry import Kind
+from apprentice.registry import Example, Kind
 from apprentice.rewards.adversary import Adversary, Rows
 from apprentice.rewards.discriminator import Discriminator
 from apprentice.rewards.learned import LearnedReward
@@ -203,4 +203,17 @@ register_adversarial(
     GCL,
     summary="Guided cost learning (Finn et al. 2016): sample-based MaxEnt IRL with an RL learner "
     "(PPO) in the loop, for tasks with unknown dynamics such as CartPole-v1.",
+    example=Example(
+        env="CartPole-v1",
+        expert="scripted:cartpole",
+        demos=2,
+        steps=512,
+        settings=(
+            "learner.n_envs=4",
+            "learner.n_steps=32",
+            "learner.batch_size=64",
+            "learner.n_epochs=2",
+            "disc_batch_size=32",
+        ),
+    ),
 )

@@ -45,7 +45,7 @@ from apprentice.envs.tabular import TabularMDP, mdp_of
 from apprentice.errors import UserError
 from apprentice.nn.networks import ACTIVATIONS, mlp
 from apprentice.progress import Progress
-from apprentice.registry import Curve, Kind, Task, Trained, register
+from apprentice.registry import Curve, Example, Kind, Task, Trained, register
 from apprentice.rewards.state import TableReward
 from apprentice.rl.planning import (
     Dynamics,
@@ -355,6 +355,13 @@ register(
     "(apprentice/GridWorld-v0, apprentice/ObjectWorld-v0): a reward linear in the state "
     "features; EVD, reward and value maps in OUT.",
     check=check_known_dynamics,
+    example=Example(
+        env="apprentice/GridWorld-v0",
+        expert="scripted:gridworld",
+        demos=4,
+        steps=None,
+        settings=("iterations=20",),
+    ),
 )
 register(
     DeepMaxEntConfig,
@@ -362,4 +369,11 @@ register(
     summary="Deep MaxEnt IRL (Wulfmeier et al. 2015): MaxEnt IRL with an MLP reward over the "
     "state's features, coordinates or index (--set inputs=coords).",
     check=check_known_dynamics,
+    example=Example(
+        env="apprentice/GridWorld-v0",
+        expert="scripted:gridworld",
+        demos=4,
+        steps=None,
+        settings=("iterations=20",),
+    ),
 )

@@ -89,7 +89,7 @@ from apprentice.envs.tabular import TabularMDP, mdp_of, tabular_mdp
 from apprentice.errors import UserError
 from apprentice.irl.maxent import check_known_dynamics
 from apprentice.progress import Progress
-from apprentice.registry import Curve, Kind, Task, Trained, register
+from apprentice.registry import Curve, Example, Kind, Task, Trained, register
 from apprentice.rewards.state import TableReward
 from apprentice.rl.planning import TabularPolicy, expert_agreement, greedy, optimal_actions
 
@@ -655,4 +655,11 @@ register(
     "features to state values whose greedy policy agrees with the demonstrations; its reward "
     "is the Bellman inversion of those values.",
     check=check_known_dynamics,
+    example=Example(
+        env="apprentice/GridWorld-v0",
+        expert="scripted:gridworld",
+        demos=4,
+        steps=None,
+        settings=("population_size=10", "generations=2"),
+    ),
 )

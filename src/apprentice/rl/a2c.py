@@ -16,7 +16,7 @@ from typing import ClassVar
 import torch
 
 from apprentice.config import check_fields
-from apprentice.registry import register
+from apprentice.registry import Example, register
 from apprentice.rl.common import FlatParams, Rollout, standardize
 from apprentice.rl.onpolicy import OnPolicyConfig, OnPolicyLearner
 
@@ -92,4 +92,5 @@ register(
     make=A2C,
     summary="A2C (Mnih et al. 2016): synchronous advantage actor-critic.",
     on_policy=True,
+    example=Example(env="CartPole-v1", steps=512, settings=("n_envs=4", "n_steps=8")),
 )

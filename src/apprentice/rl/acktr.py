@@ -33,7 +33,7 @@ from torch.nn import functional
 
 from apprentice.config import check_fields
 from apprentice.errors import UserError
-from apprentice.registry import register
+from apprentice.registry import Example, register
 from apprentice.rl.common import Rollout, standardize
 from apprentice.rl.onpolicy import OnPolicyConfig, OnPolicyLearner
 
@@ -404,4 +404,5 @@ register(
     make=ACKTR,
     summary="ACKTR (Wu et al. 2017): actor-critic with Kronecker-factored natural gradients.",
     on_policy=True,
+    example=Example(env="CartPole-v1", steps=512, settings=("n_envs=4", "n_steps=16")),
 )

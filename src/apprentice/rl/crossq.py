@@ -37,7 +37,7 @@ from torch import nn
 
 from apprentice.config import check_fields
 from apprentice.errors import UserError
-from apprentice.registry import register
+from apprentice.registry import Example, register
 from apprentice.rl.offpolicy import TwinCritic, clipped_double_q_target, critic_loss
 from apprentice.rl.replay import CriticObjectives, Minibatch
 from apprentice.rl.sac import SAC, SACConfig, temperature_loss
@@ -237,4 +237,9 @@ register(
     make=CrossQ,
     summary="CrossQ (Bhatt et al. 2024): SAC without target networks, batch-renormalised "
     "critics over (s, a) and (s', a') together; Box actions.",
+    example=Example(
+        env="Pendulum-v1",
+        steps=400,
+        settings=("learning_starts=100", "batch_size=32", "buffer_size=1000", "hidden_sizes=32"),
+    ),
 )

@@ -51,7 +51,7 @@ from apprentice.errors import UserError
 from apprentice.nn.networks import check_network_fields
 from apprentice.nn.q_policy import QPolicy
 from apprentice.nn.state import generator_tensor, load_optimizer_tensors, optimizer_tensors
-from apprentice.registry import register
+from apprentice.registry import Example, register
 from apprentice.rl.common import RewardFn, RolloutCollector
 from apprentice.rl.learner import LearnerConfig
 from apprentice.rl.replay import (
@@ -388,4 +388,17 @@ register(
     make=DQN,
     summary="DQN (Mnih et al. 2015): deep Q-learning with replay and a target network; Discrete "
     "actions.",
+    example=Example(
+        env="CartPole-v1",
+        steps=512,
+        settings=(
+            "n_envs=1",
+            "learning_starts=128",
+            "train_freq=16",
+            "gradient_steps=8",
+            "batch_size=32",
+            "buffer_size=1024",
+            "hidden_sizes=32",
+        ),
+    ),
 )

@@ -17,7 +17,7 @@ import torch
 
 from apprentice.config import check_fields
 from apprentice.errors import UserError
-from apprentice.registry import register
+from apprentice.registry import Example, register
 from apprentice.rl.common import Rollout, schedule, standardize
 from apprentice.rl.onpolicy import OnPolicyConfig, OnPolicyLearner
 
@@ -151,4 +151,9 @@ register(
     summary="PPO (Schulman et al. 2017): policy optimisation with the clipped surrogate "
     "objective; the default expert.",
     on_policy=True,
+    example=Example(
+        env="CartPole-v1",
+        steps=512,
+        settings=("n_envs=4", "n_steps=32", "batch_size=64", "n_epochs=2"),
+    ),
 )

@@ -31,7 +31,7 @@ import torch
 from torch import nn
 
 from apprentice.config import check_fields
-from apprentice.registry import register
+from apprentice.registry import Example, register
 from apprentice.rl.offpolicy import (
     OffPolicyActorCritic,
     OffPolicyConfig,
@@ -176,4 +176,9 @@ register(
     make=SAC,
     summary="SAC (Haarnoja et al. 2018): soft actor-critic with an automatic entropy "
     "temperature; Box actions.",
+    example=Example(
+        env="Pendulum-v1",
+        steps=400,
+        settings=("learning_starts=100", "batch_size=32", "buffer_size=1000", "hidden_sizes=32"),
+    ),
 )

@@ -23,7 +23,7 @@ import torch
 from torch import nn
 
 from apprentice.config import check_fields
-from apprentice.registry import register
+from apprentice.registry import Example, register
 from apprentice.rl.offpolicy import (
     OffPolicyActorCritic,
     OffPolicyConfig,
@@ -123,4 +123,9 @@ register(
     make=TD3,
     summary="TD3 (Fujimoto et al. 2018): twin critics, target smoothing, a delayed "
     "deterministic actor; Box actions.",
+    example=Example(
+        env="Pendulum-v1",
+        steps=400,
+        settings=("learning_starts=100", "batch_size=32", "buffer_size=1000", "hidden_sizes=32"),
+    ),
 )

@@ -29,7 +29,7 @@ from torch import nn
 
 from apprentice.config import check_fields
 from apprentice.errors import UserError
-from apprentice.registry import register
+from apprentice.registry import Example, register
 from apprentice.rl.common import FlatParams, Rollout, standardize
 from apprentice.rl.onpolicy import OnPolicyConfig, OnPolicyLearner
 
@@ -280,4 +280,7 @@ register(
     summary="TRPO (Schulman et al. 2015): natural-gradient steps inside a KL trust region; the "
     "GAIL paper's generator.",
     on_policy=True,
+    example=Example(
+        env="Pendulum-v1", steps=512, settings=("n_envs=2", "n_steps=64", "n_critic_updates=2")
+    ),
 )
