@@ -43,6 +43,32 @@ validation:
   anchors: warn
 
 nav:
+  - Home: index.md
+  - Getting started: getting-started.md
+  - Guides:
+      - Demonstrations: guides/demos.md
+      - Evaluate: guides/evaluate.md
+      - Experts: guides/experts.md
+      - Imitation: guides/imitation.md
+      - Inverse RL: guides/irl.md
+      - Environments: guides/environments.md
+      - Teams: guides/teams.md
+      - Benchmark suites: guides/bench.md
+      - Hyperparameter search: guides/tune.md
+      - Conventions and run folders: guides/conventions.md
+      - Python API: guides/python.md
+  - Benchmarks:
+      - benchmarks/index.md
+      - RL learners against stable-baselines3: benchmarks/rl-vs-sb3.md
+      - Experts on every preset task: benchmarks/experts.md
+      - Continuous control on two cores: benchmarks/continuous-control.md
+      - apprentice bench itself: benchmarks/bench-overhead.md
+      - apprentice tune: benchmarks/tune.md
+      - Classic control: benchmarks/classic-imitation.md
+      - The imitation suite: benchmarks/imitation-suite.md
+      - The pursuit game: benchmarks/pursuit.md
+      - Both teams of the pursuit game: benchmarks/teams.md
+      - Inverse RL: benchmarks/irl.md
   - API reference:
       - reference/index.md
       - apprentice: reference/apprentice.md
@@ -58,6 +84,9 @@ nav:
       - Environments: reference/envs.md
       - Policies and networks: reference/nn.md
       - Rewards: reference/rewards.md
+  - Design: design.md
+  - Development: development.md
+  - Changelog: changelog.md
 
 plugins:
   - search
