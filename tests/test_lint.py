@@ -17,8 +17,8 @@ def run(*args):
 @pytest.mark.parametrize(
     "command",
     [
-        ["ruff", "check", "src", "tests", "benchmarks"],
-        ["ruff", "format", "--check", "src", "tests", "benchmarks"],
+        ["ruff", "check", "src", "tests", "benchmarks", "docs/_hooks"],
+        ["ruff", "format", "--check", "src", "tests", "benchmarks", "docs/_hooks"],
     ],
     ids=["ruff-check", "ruff-format"],
 )
