@@ -56,9 +56,9 @@ class Task:
     env_id: str
     """The environment to learn in (its spaces match the demonstrations')."""
     demos: Dataset
+    """The demonstrations."""
     env_kwargs: Mapping[str, Any] = field(default_factory=dict)
     """Keyword arguments of the environment (``--env-set``; the pursuit game's opponent, say)."""
-    """The demonstrations."""
     seed: int
     """Seed of everything random in the algorithm."""
     expert: Policy | None = None
