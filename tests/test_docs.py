@@ -69,29 +69,53 @@ def prose(path: Path) -> str:
 # -- (a) the site: built beside the other tests, checked by the last one ------------------------
 
 
+@dataclass
+class SiteBuild:
+    """``mkdocs build --strict`` into a temporary folder, in a subprocess."""
+
+    folder: Path
+    process: subprocess.Popen[bytes] | None = None
+
+    @property
+    def site(self) -> Path:
+        return self.folder / "site"
+
+    @property
+    def log(self) -> Path:
+        return self.folder / "mkdocs.log"
+
+    def start(self) -> None:
+        env = {**os.environ, "NO_MKDOCS_2_WARNING": "1"}
+        command = [
+            sys.executable,
+            "-m",
+            "mkdocs",
+            "build",
+            "--strict",
+            "--site-dir",
+            str(self.site),
+        ]
+        with self.log.open("w") as out:
+            self.process = subprocess.Popen(
+                command, cwd=ROOT, env=env, stdout=out, stderr=subprocess.STDOUT
+            )
+
+
 @pytest.fixture(scope="module", autouse=True)
-def site_build(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[Any, Path, Path]]:
-    """``mkdocs build --strict``, started with the module's first test.
+def site_build(tmp_path_factory: pytest.TempPathFactory) -> Iterator[SiteBuild]:
+    """The site's build, started with the module's first test when the tests run in one process.
 
     The build takes seconds on one core; started first, it runs beside the examples on the
-    other, and its test waits for it. Unfinished at the end (its test ran in another xdist
-    worker), it is stopped.
+    other, and its test, the module's last, waits for it. Under pytest-xdist the workers keep
+    the cores busy already, so the build starts in the site's test alone.
     """
-    folder = tmp_path_factory.mktemp("docs")
-    site, log = folder / "site", folder / "mkdocs.log"
-    env = {**os.environ, "NO_MKDOCS_2_WARNING": "1"}
-    with log.open("w") as out:
-        build = subprocess.Popen(
-            [sys.executable, "-m", "mkdocs", "build", "--strict", "--site-dir", str(site)],
-            cwd=ROOT,
-            env=env,
-            stdout=out,
-            stderr=subprocess.STDOUT,
-        )
-    yield build, site, log
-    if build.poll() is None:
-        build.kill()
-        build.wait()
+    build = SiteBuild(tmp_path_factory.mktemp("docs"))
+    if not os.environ.get("PYTEST_XDIST_WORKER"):
+        build.start()
+    yield build
+    if build.process is not None and build.process.poll() is None:
+        build.process.kill()
+        build.process.wait()
 
 
 # -- (b) the Python examples ---------------------------------------------------------------------
@@ -278,10 +302,13 @@ def test_shown_commands_name_real_verbs_and_options(shown: Shown) -> None:
 # -- (a) the site, last: its build ran beside the tests above -------------------------------
 
 
-def test_the_site_builds_strictly(site_build: tuple[Any, Path, Path]) -> None:
-    build, site, log = site_build
-    code = build.wait(timeout=180)
-    assert code == 0, f"mkdocs build --strict failed:\n{log.read_text()}"
+def test_the_site_builds_strictly(site_build: SiteBuild) -> None:
+    if site_build.process is None:
+        site_build.start()
+    assert site_build.process is not None
+    code = site_build.process.wait(timeout=180)
+    assert code == 0, f"mkdocs build --strict failed:\n{site_build.log.read_text()}"
+    site = site_build.site
     reference = (site / "reference" / "rl" / "index.html").read_text()
     assert 'id="apprentice.rl.ppo.PPO"' in reference, "the RL reference lost its classes"
     assert ":class:`" not in reference and ":func:`" not in reference, "Sphinx roles left as text"
