@@ -51,9 +51,10 @@ class QuickstartConfig:
     rounds: int = 2
     """Rounds of the learners that ask the expert to label (DAgger), after their initial BC."""
 
-    learner_steps: int = 300_000
+    learner_steps: int = 200_000
     """Env steps of the RL learner of those that drive one (GAIL, AIRL), which learn from the
-    first demonstration alone."""
+    first demonstration alone (on CartPole-v1, seeds 0 and 2 reached 1.00 normalized with
+    200k, seed 1 with 100k; seed 0 was at 0.63 after 100k)."""
 
     eval_episodes: int = 50
     """Episodes per policy evaluation."""
