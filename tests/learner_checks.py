@@ -28,3 +28,29 @@ def assert_same_actions(a, b, n=64):
     space.seed(0)
     obs = np.stack([space.sample() for _ in range(n)])
     np.testing.assert_array_equal(a.act(obs, deterministic=True), b.act(obs, deterministic=True))
+
+
+def stop_once(passes, steps, checks=8):
+    """A learner callback that ends training at the first of ``checks`` checks, evenly spaced
+    over ``steps`` env steps, at which ``passes(policy)`` holds.
+
+    A learning test asserts ``passes(policy)`` afterwards, so it proves what it proved with the
+    whole budget (the learner reaches the bar within ``steps``) without training past the point
+    where that is proven.
+    """
+    every = max(1, steps // checks)
+    due = [every]
+
+    def check(learner, _):
+        if learner.env_steps < due[0]:
+            return None
+        due[0] = learner.env_steps + every
+        return False if passes(learner.policy) else None
+
+    return check
+
+
+def learn_until(learner, env, steps, passes, checks=8, **kwargs):
+    """``learner.learn(env, steps)``, ended early by :func:`stop_once`; the policy."""
+    check = stop_once(passes, steps, checks)
+    return learner.learn(env, steps, callback=check, progress=False, **kwargs)

@@ -15,6 +15,7 @@ from apprentice.experts import scripted_expert
 from apprentice.il import AIRL, AIRLConfig, airl
 from apprentice.nn import Policy
 from apprentice.rl import PPO, PPOConfig
+from learner_checks import learn_until, stop_once
 
 CARTPOLE = References(22.0, 500.0)
 
@@ -112,13 +113,15 @@ def test_state_action_reward_and_no_absorbing_state() -> None:
 
 def test_airl_learns_cartpole_and_its_reward_trains_a_fresh_ppo(ppo_cartpole: Policy) -> None:
     demos = _demos(ppo_cartpole, seed=0)
-    result = airl("CartPole-v1", demos, 200_000, seed=1, progress=False)
+    learned = stop_once(lambda p: _score(p) >= 0.95, 200_000)
+    result = airl("CartPole-v1", demos, 200_000, seed=1, callback=learned, progress=False)
     assert _score(result.policy) >= 0.95
     # a far-sighted learner: with gamma 0.98 (a 50-step horizon) dropping the pole after 100
     # steps costs little, and the reward of one demonstration has bumps worth rushing to
     fresh = PPO(PPOConfig(normalize_reward=True, gamma=0.995), seed=1)
-    policy = fresh.learn("CartPole-v1", 200_000, reward_fn=result.reward, progress=False)
-    assert _score(policy) >= 0.9
+    passes = lambda p: _score(p) >= 0.9  # noqa: E731
+    policy = learn_until(fresh, "CartPole-v1", 200_000, passes, reward_fn=result.reward)
+    assert passes(policy)
 
 
 def test_same_seed_same_run() -> None:

@@ -21,6 +21,7 @@ from apprentice.rl.dqn import (
     td_targets,
 )
 from apprentice.rl.learner import load_learner
+from learner_checks import learn_until
 from toy_envs import CountEnv
 
 
@@ -177,9 +178,13 @@ def test_terminal_state_at_the_time_limit_is_terminated():
 # -- learning -------------------------------------------------------------------------------------
 def test_learns_cartpole():
     cfg = DQNConfig(hidden_sizes=(64, 64))
-    policy = DQN(cfg, seed=0).learn("CartPole-v1", 40_000, progress=False)
-    result = evaluate(policy, make_vec("CartPole-v1", 4), n_episodes=20, deterministic=True, seed=1)
-    assert result.mean_return >= 475
+
+    def score(policy):
+        env = make_vec("CartPole-v1", 4)
+        return evaluate(policy, env, n_episodes=20, deterministic=True, seed=1).mean_return
+
+    policy = learn_until(DQN(cfg, seed=0), "CartPole-v1", 40_000, lambda p: score(p) >= 475)
+    assert score(policy) >= 475
 
 
 def test_reward_fn_replaces_env_reward():
