@@ -13,7 +13,7 @@ from apprentice.eval import evaluate
 from apprentice.rl import PPO, A2CConfig, PPOConfig, load_learner
 from apprentice.rl.common import standardize
 from apprentice.rl.ppo import clipped_surrogate, value_loss
-from learner_checks import assert_same_state, learn_until, learner_state
+from learner_checks import assert_same_state, learn_until, learner_state, stop_once
 from toy_envs import ImageEnv, MultiDiscreteEnv
 
 # PPOConfig's schedules decay over each learn call, so the budget also sets the schedule.
@@ -123,21 +123,32 @@ def test_reward_fn_replaces_the_env_reward():
             np.float32
         )
 
+    def drifts(sign):
+        def passes(policy):
+            x = sign * cart_positions(policy)
+            return x.mean() > 0.4 and (x > 0.5).mean() > 0.3
+
+        return passes
+
     logged = []
+    stops = stop_once(drifts(-1.0), CARTPOLE_STEPS)
+
+    def log_and_check(learner, metrics):
+        logged.append(metrics)
+        return stops(learner, metrics)
+
     learner = PPO(PPOConfig(), seed=0)
     policy = learner.learn(
         "CartPole-v1",
         CARTPOLE_STEPS,
         reward_fn=shaped(-1.0),
-        callback=lambda _, m: logged.append(m),
+        callback=log_and_check,
         progress=False,
     )
-    right = PPO(PPOConfig(), seed=0).learn(
-        "CartPole-v1", CARTPOLE_STEPS, reward_fn=shaped(1.0), progress=False
+    right = learn_until(
+        PPO(PPOConfig(), seed=0), "CartPole-v1", CARTPOLE_STEPS, drifts(1.0), reward_fn=shaped(1.0)
     )
-    x_left, x_right = cart_positions(policy), cart_positions(right)
-    assert x_left.mean() < -0.4 and (x_left < -0.5).mean() > 0.3
-    assert x_right.mean() > 0.4 and (x_right > 0.5).mean() > 0.3
+    assert drifts(-1.0)(policy) and drifts(1.0)(right)
     # the logged returns stay the env's: CartPole pays 1 per step
     with_episodes = [m for m in logged if "episode_return" in m]
     assert with_episodes
