@@ -14,7 +14,7 @@ from apprentice import registry
 from apprentice.errors import UserError
 from apprentice.nn.policy import RandomPolicy
 from apprentice.registry import Kind, Task, Trained
-from test_cli import collect, ok, read_json, run_cli
+from cli_helpers import collect, ok, read_json, run_cli
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -12,7 +12,7 @@ import pytest
 
 from apprentice.bench import Store, load_suite, report
 from apprentice.bench.suite import Cell
-from test_cli import assert_user_error, run_cli
+from cli_helpers import assert_user_error, run_cli
 
 
 def fill(folder: Path) -> None:

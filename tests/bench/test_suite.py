@@ -11,7 +11,7 @@ import pytest
 from apprentice.bench import load_suite
 from apprentice.bench.suite import Cell
 from apprentice.errors import UserError
-from test_cli import assert_user_error, run_cli
+from cli_helpers import assert_user_error, run_cli
 
 GOOD = """
 name = "tiny"

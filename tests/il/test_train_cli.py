@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 from safetensors.torch import load_file
 
-from test_cli import Completed, assert_user_error, collect, ok, read_json, run_cli
+from cli_helpers import Completed, assert_user_error, collect, ok, read_json, run_cli
 
 BC_BUDGET = ("--set", "epochs=5", "--eval-episodes", "2", "-q")
 ROUND_BUDGET = (

@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from test_cli import assert_user_error, collect, ok, read_json, run_cli
+from cli_helpers import assert_user_error, collect, ok, read_json, run_cli
 
 GRID = "apprentice/GridWorld-v0"
 

@@ -9,7 +9,7 @@ import pytest
 from apprentice.errors import UserError
 from apprentice.runs import budget
 from apprentice.runs.budget import Budget, Watch, parse_duration
-from test_cli import assert_user_error, collect, ok, read_json, run_cli
+from cli_helpers import assert_user_error, collect, ok, read_json, run_cli
 
 TINY_SAC = ("--set", "hidden_sizes=16", "--set", "learning_starts=64", "--set", "batch_size=32")
 

@@ -152,7 +152,7 @@ def test_a_state_file_that_is_not_text_is_an_error_naming_it(tmp_path):
 
 
 def test_exact_on_a_game_it_cannot_solve_is_refused_before_out_is_touched(tmp_path):
-    from test_cli import assert_user_error, run_cli
+    from cli_helpers import assert_user_error, run_cli
 
     out = tmp_path / "out"
     argv = ["train", "teams", "--exact", "--rounds", "1", "--steps", "64", "--quiet"]
