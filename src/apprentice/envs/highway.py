@@ -106,6 +106,21 @@ def on_ramp(inner: Any) -> bool:
 # -- the expert -------------------------------------------------------------------------------
 
 
+class _Unobserved:
+    """An observation type that observes nothing, for the lookahead's copies of the simulator.
+
+    The rules read the simulator; highway-env's Kinematics observation (built with pandas) was
+    a third of a lookahead's cost (4 merge-v0 episodes: 4.64 s before, 2.83 s after).
+    """
+
+    def observe(self) -> None:
+        """Nothing."""
+        return None
+
+
+_UNOBSERVED = _Unobserved()
+
+
 @dataclass(frozen=True, kw_only=True)
 class IDMMobil:
     """highway-env's IDM and MOBIL, evaluated for the ego and mapped to a meta-action.
@@ -238,6 +253,7 @@ class IDMMobil:
         }
         sim = copy.deepcopy(inner, memo)
         sim.render_mode = None
+        sim.observation_type = _UNOBSERVED  # the rules read the simulator, not observations
         reach = LOOKAHEAD_SPEED * self.lookahead / float(inner.config["policy_frequency"]) + 30.0
         sim.road.vehicles = [
             sim.vehicle,
