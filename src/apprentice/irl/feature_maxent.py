@@ -361,14 +361,9 @@ register(
     example=Example(
         env="merge-v0",
         expert="scripted:idm-mobil",
-        demos=2,
+        demos=1,
         steps=None,
-        settings=(
-            "iterations=2",
-            "rl_steps=64",
-            "mc_episodes=1",
-            "n_envs=1",
-        ),
+        settings=("iterations=1", "rl_steps=32", "mc_episodes=1", "n_envs=1"),
         features="driving",
     ),
 )
