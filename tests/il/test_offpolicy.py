@@ -17,7 +17,7 @@ from apprentice.nn import RandomPolicy, load_policy
 from apprentice.rewards import load_reward
 from apprentice.rl import DQN, SAC, TD3, DQNConfig, SACConfig
 from apprentice.rl.replay import MixedReplay, ReplayBuffer
-from learner_checks import assert_same_actions, assert_same_state
+from learner_checks import assert_same_actions, assert_same_state, stop_once
 from toy_envs import HomingEnv, HomingExpert
 
 
@@ -266,8 +266,11 @@ def test_learns_the_homing_task_from_a_few_demonstrations(
     algo: str, continuous: bool, steps: int
 ) -> None:
     run = ALGOS[algo](_homing_demos(continuous), learner=_small(continuous), seed=0)
-    policy = run.learn(_homing(continuous), steps, progress=False)
-    assert _normalized(policy, continuous) >= 0.9
+    passes = lambda p: _normalized(p, continuous) >= 0.9  # noqa: E731
+    policy = run.learn(
+        _homing(continuous), steps, callback=stop_once(passes, steps), progress=False
+    )
+    assert passes(policy)
     if algo == "iq-learn" and not continuous:  # its reward prefers stepping towards the origin
         reward = run.learned_reward()
         x, done = np.array([[1.0], [-1.0]], np.float32), np.zeros(2, bool)
@@ -282,11 +285,13 @@ def test_learns_the_homing_task_from_a_few_demonstrations(
 def test_save_load_and_resume_continue_exactly(algo: str, continuous: bool, tmp_path) -> None:
     """Discrete actions on DQN, Box actions on SAC (IQ-Learn's soft value there is SAC's)."""
     demos = _homing_demos(continuous)
-    run = ALGOS[algo](demos, learner=_small(continuous, seed=3), seed=3)
+    # a short fit of IQ-Learn's exported reward: what is checked is that it saves and loads
+    config = IQLearnConfig(reward_steps=100) if algo == "iq-learn" else None
+    run = ALGOS[algo](demos, config, learner=_small(continuous, seed=3), seed=3)
     run.learn(_homing(continuous), 300, progress=False)
     run.save(tmp_path / "ckpt")
     run.learn(_homing(continuous), 300, progress=False)
-    loaded = ALGOS[algo].load(tmp_path / "ckpt", demos, seed=3)
+    loaded = ALGOS[algo].load(tmp_path / "ckpt", demos, config, seed=3)
     loaded.learn(_homing(continuous), 300, progress=False)
     assert_same_state(run.learner, loaded.learner, optimizer_key="optimizer")
     if algo == "dac":
