@@ -50,24 +50,32 @@ def toy() -> Iterator[registry.Algorithm]:
     registry.unregister("toy")
 
 
-def test_every_algorithm_is_registered_once_with_its_kind() -> None:
+def _named_in_the_sources() -> dict[str, str]:
+    """Every algorithm a config class of src/ names (``algo: ClassVar[str] = "..."``) -> its
+    module: what the registry must hold, read from the code rather than kept by hand."""
+    src = Path(__file__).resolve().parents[1] / "src" / "apprentice"
+    named = {}
+    for path in sorted(src.rglob("*.py")):
+        for match in re.finditer(r'^    algo: ClassVar\[str\] = "([^"]+)"', path.read_text(), re.M):
+            named[match.group(1)] = str(path.relative_to(src))
+    return named
+
+
+def test_every_algorithm_a_config_names_is_registered_once_with_its_kind() -> None:
     import apprentice.runs  # noqa: F401  (imports every algorithm package)
 
-    assert registry.names("learner") == [
-        *("a2c", "acktr", "crossq", "dqn", "ppo", "sac", "td3", "trpo")
-    ]
-    assert registry.names("imitation") == [
-        *("airl", "bc", "dac", "dagger", "gail", "iq-learn", "smile", "sqil")
-    ]
-    assert registry.names("reward") == [
-        *("apprenticeship", "deep-maxent", "feature-maxent", "gcl", "maxent", "neat-irl")
-    ]
+    named = _named_in_the_sources()
+    assert len(named) >= 20  # the reader found the configs
+    assert sorted(registry.names()) == sorted(named), "configs that are not registered, or back"
     for entry in registry.algorithms():
         assert registry.of_config(entry.config) is entry
         assert entry.summary and entry.name == entry.config.__dict__["algo"]
-    assert [a.name for a in registry.algorithms("learner") if a.on_policy] == [
-        *("a2c", "acktr", "ppo", "trpo")
-    ]
+        module = entry.config.__module__
+        assert module.replace(".", "/").endswith(named[entry.name].removesuffix(".py"))
+    from apprentice.rl.onpolicy import OnPolicyLearner
+
+    for entry in registry.algorithms("learner"):  # on-policy: what adversarial imitation drives
+        assert entry.on_policy == issubclass(entry.make, OnPolicyLearner)
 
 
 def test_a_config_must_name_its_algorithm_and_kind() -> None:

@@ -319,3 +319,17 @@ def test_env_copies_step_together():
     env = gym.vector.SyncVectorEnv([lambda: gym.make("Pendulum-v1")] * 3)
     learner.learn(env, 60, progress=False)
     assert learner.env_steps == 60 and learner.buffer.size == 60
+
+
+class MySAC(SAC):
+    """A user's SAC that keeps SACConfig: two classes claim ``sac``."""
+
+    config_class = SACConfig
+
+
+def test_a_checkpoint_loads_as_the_class_that_wrote_it(tmp_path):
+    for cls in (MySAC, SAC):
+        _, cfg = tiny("sac")
+        learner = cls(cfg, seed=0)
+        learner.learn("Pendulum-v1", 64, progress=False)
+        assert type(load_learner(learner.save(tmp_path / cls.__name__))) is cls

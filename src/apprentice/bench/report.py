@@ -146,8 +146,14 @@ def write_report(folder: str | Path) -> tuple[Path, Path]:
     return md, page
 
 
-def build(suite: Mapping[str, Any], records: Sequence[Mapping[str, Any]]) -> Report:
-    """The report's blocks from a suite (as ``suite.json`` holds it) and its records."""
+def build(
+    suite: Mapping[str, Any], records: Sequence[Mapping[str, Any]], *, render: bool = True
+) -> Report:
+    """The report's blocks from a suite (as ``suite.json`` holds it) and its records.
+
+    ``render=False`` draws no PNG (the figures' blocks stay, empty): the text and tables alone,
+    as the test that published tables equal a fresh report reads them.
+    """
     from apprentice.bench import kinds
 
     kind = kinds.get(str(suite["kind"]))
@@ -177,7 +183,7 @@ def build(suite: Mapping[str, Any], records: Sequence[Mapping[str, Any]]) -> Rep
     _scores(report, suite, done, metric)
     _reached(report, suite, done)
     _aggregates(report, suite, done, metric)
-    _figures(report, suite, done, metric)
+    _figures(report, suite, done, metric, render)
     _failures(report, failed)
     return report
 
@@ -444,6 +450,14 @@ def _png(fig: Any) -> bytes:
     return buf.getvalue()
 
 
+def _close(fig: Any) -> bytes:
+    """No PNG of ``fig`` (closed)."""
+    import matplotlib.pyplot as plt
+
+    plt.close(fig)
+    return b""
+
+
 def _suptitle(fig: Any, text: str) -> None:
     """A figure title wrapped to the figure's width (a one-panel figure cut a long one off)."""
     chars = max(20, int(fig.get_figwidth() * 10))  # about 10 characters an inch at 10 pt
@@ -451,7 +465,11 @@ def _suptitle(fig: Any, text: str) -> None:
 
 
 def _figures(
-    report: Report, suite: Mapping[str, Any], done: Sequence[Mapping[str, Any]], metric: str
+    report: Report,
+    suite: Mapping[str, Any],
+    done: Sequence[Mapping[str, Any]],
+    metric: str,
+    render: bool = True,
 ) -> None:
     import matplotlib
 
@@ -503,7 +521,7 @@ def _figures(
         fig.tight_layout()
         report.figure(
             "score_vs_demos.png",
-            _png(fig),
+            _png(fig) if render else _close(fig),
             f"{metric} against the number of demonstrations per task, as in the GAIL paper's "
             "Figure 1 (mean over seeds, band: ± one standard error)",
         )
@@ -537,7 +555,7 @@ def _figures(
         fig.tight_layout()
         report.figure(
             "curves.png",
-            _png(fig),
+            _png(fig) if render else _close(fig),
             "Learning curves: 10 seeded episodes every few env steps, untimed (mean over "
             "seeds and numbers of demonstrations; band: min to max)",
         )
@@ -560,7 +578,7 @@ def _figures(
         fig.tight_layout()
         report.figure(
             "profiles.png",
-            _png(fig),
+            _png(fig) if render else _close(fig),
             "Performance profiles: the fraction of runs ("
             + (
                 "every task, seed and number of demonstrations"

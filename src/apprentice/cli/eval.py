@@ -17,7 +17,7 @@ from apprentice.cli.common import (
     env_kwargs,
     write_json,
 )
-from apprentice.eval import metrics as registered_metrics
+from apprentice.eval import registered_metrics
 
 METRICS_HELP = "; ".join(f"{m.name}: {m.summary}" for m in registered_metrics().values())
 

@@ -12,7 +12,7 @@ from apprentice.eval.evaluate import (
     normalized_score,
     summarize,
 )
-from apprentice.eval.metrics import Measured, Metric, metric, metrics
+from apprentice.eval.metrics import Measured, Metric, metric, registered_metrics
 
 __all__ = [
     "EvalResult",
@@ -24,7 +24,7 @@ __all__ = [
     "highway",
     "measure_references",
     "metric",
-    "metrics",
     "normalized_score",
+    "registered_metrics",
     "summarize",
 ]

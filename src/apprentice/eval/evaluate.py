@@ -220,7 +220,7 @@ def _returns(
     **env_kwargs: Any,
 ) -> Measured:
     """The ``returns`` metric: :func:`evaluate` in ``n_envs`` copies of ``env_id``."""
-    venv = make_vec(env_id, min(n_envs, episodes), **env_kwargs)
+    venv = make_vec(env_id, n_envs, **env_kwargs)
     try:
         result = evaluate(
             policy, venv, episodes, seed=seed, deterministic=deterministic, progress=progress

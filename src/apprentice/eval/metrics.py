@@ -92,6 +92,6 @@ def metric(name: str, where: str = "--metrics") -> Metric:
     return _METRICS[name]
 
 
-def metrics() -> dict[str, Metric]:
+def registered_metrics() -> dict[str, Metric]:
     """Every registered metric by name."""
     return dict(_METRICS)

@@ -321,7 +321,7 @@ def train(config: MaxEntConfig, task: Task) -> Trained:
     mdp = mdp_of(task.env_id, **task.env_kwargs)
     result = maxent_irl(mdp, task.demos, config, seed=task.seed, progress=task.progress)
     iterations = len(result.history)
-    figures: dict[str, Any] = {"iterations": iterations}
+    figures: dict[str, Any] = {"iterations": iterations, "train_s": result.train_s}
     headline, curve = f"{iterations} iterations", None
     if mdp.reward is not None:
         evd, best = expected_value_difference(mdp, result.reward.table), optimal_value(mdp)

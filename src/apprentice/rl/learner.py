@@ -291,6 +291,7 @@ class Learner(ABC):
             self.policy.save(tmp / POLICY_DIR)
             state = {
                 "algo": self.algo,
+                "class": _class_name(type(self)),
                 "format_version": FORMAT_VERSION,
                 "config": asdict(self.config),
                 "seed": self.seed,
@@ -381,11 +382,17 @@ def thread_cap() -> int | None:
     return limit
 
 
-def _learner_class(algo: str) -> type[Learner]:
+def _class_name(cls: type) -> str:
+    return f"{cls.__module__}.{cls.__qualname__}"
+
+
+def _learner_class(algo: str, written_by: str | None = None) -> type[Learner]:
     """The :class:`Learner` subclass whose own config is ``algo``'s (a checkpoint's writer).
 
     Looked up among the subclasses rather than in :mod:`apprentice.registry`, which names this
-    class in its annotations: the two would import each other.
+    class in its annotations: the two would import each other. Where several classes claim
+    ``algo`` (a user's subclass of SAC that keeps SACConfig), the one that wrote the checkpoint
+    (``written_by``, a class already imported; nothing is imported by name) is chosen.
     """
     found, todo = [], list(Learner.__subclasses__())
     while todo:
@@ -396,7 +403,14 @@ def _learner_class(algo: str) -> type[Learner]:
             found.append(cls)
     if not found:
         raise UserError(f"unknown RL algorithm {algo!r}: this checkpoint needs a newer apprentice")
-    return found[-1]
+    writer = [cls for cls in found if _class_name(cls) == written_by]
+    if writer:
+        return writer[0]
+    ours = [cls for cls in found if cls.__module__.startswith("apprentice.")]
+    if len(found) > 1 and len(ours) != 1:
+        names = ", ".join(sorted(_class_name(cls) for cls in found))
+        raise UserError(f"learner {algo!r}: {names} all claim it; import the one that saved it")
+    return (ours or found)[0]
 
 
 def load_learner(path: str | os.PathLike[str]) -> Learner:
@@ -411,7 +425,7 @@ def load_learner(path: str | os.PathLike[str]) -> Learner:
         state = json.loads(file.read_text())
         if int(state.get("format_version", 1)) > FORMAT_VERSION:
             raise DataError(f"{file}: written by a newer apprentice; upgrade")
-        cls = _learner_class(str(state["algo"]))
+        cls = _learner_class(str(state["algo"]), state.get("class"))
         config = config_from_json(cls.config_class, state["config"])
         seed, env_steps, n_updates = (
             int(state["seed"]),

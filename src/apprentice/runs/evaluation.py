@@ -35,7 +35,7 @@ class EvalArgs:
     deterministic: bool = False
     """Take the most likely action."""
     metrics: str = "returns"
-    """A registered metric (:func:`apprentice.eval.metrics`)."""
+    """A registered metric (:func:`apprentice.eval.metrics.registered_metrics`)."""
     expert: str | None = None
     """Measure a random policy's and this expert's headline figures to normalize by."""
     random_return: float | None = None
@@ -120,8 +120,11 @@ def evaluate_policy(
     rows = measured.rows
     if "metric" in rows[0]:  # a table of figures: who, then what
         rows = [*({"metric": k, "value": v} for k, v in named.items()), *rows]
-    if score is not None:
+    if score is not None and "metric" in rows[0]:
         rows = [*rows, {"metric": "normalized", "value": score}]
+    elif score is not None:  # a row per episode: the score under the figure it is of
+        first = next(iter(rows[0]))
+        rows = [*rows, {**dict.fromkeys(rows[0], ""), first: "normalized", chosen.headline: score}]
     data = {**measured.data, **named, "references": None if refs is None else asdict(refs)}
     if score is not None:
         data["normalized"] = score

@@ -95,23 +95,28 @@ def _run_evd(suite: Suite, cell: Cell, shared: Any) -> dict[str, Any]:
     env, mdp = _evd_world(suite, cell)
     demos = shared["demos"][: int(cell.params["demos"])]
     seed = int(cell.params["seed"])
-    if cell.params.get("lib", "apprentice") == "apprentice":
-        algorithm = registry.get(str(cell.settings.get("algo", cell.params["learner"])), "reward")
-        config = build_config(algorithm.config, list(cell.settings.get("set", [])))
-        task = Task(
-            env_id=str(cell.params["task"]),
-            env_kwargs=_world_kwargs(suite, cell),
-            demos=Dataset.from_trajectories(demos, env=env),
-            seed=seed,
-            progress=False,
-        )
-        trained, train_s = fit(algorithm, config, task)
-        if trained.reward_map is None:
-            raise UserError(f"{algorithm.name} learned no per-state reward to score")
-        table = trained.reward_map
-    else:
-        table, train_s = _peer_mce(mdp, demos, seed)
-    env.close()
+    try:
+        if cell.params.get("lib", "apprentice") == "apprentice":
+            algorithm = registry.get(
+                str(cell.settings.get("algo", cell.params["learner"])), "reward"
+            )
+            config = build_config(algorithm.config, list(cell.settings.get("set", [])))
+            task = Task(
+                env_id=str(cell.params["task"]),
+                env_kwargs=_world_kwargs(suite, cell),
+                demos=Dataset.from_trajectories(demos, env=env),
+                seed=seed,
+                progress=False,
+            )
+            trained, _ = fit(algorithm, config, task)
+            if trained.reward_map is None:
+                raise UserError(f"{algorithm.name} learned no per-state reward to score")
+            # its own training time, as imitation's MCE IRL reports its (not the run's reports)
+            table, train_s = trained.reward_map, float(trained.figures["train_s"])
+        else:
+            table, train_s = _peer_mce(mdp, demos, seed)
+    finally:
+        env.close()
     evd = float(expected_value_difference(mdp, table, dynamics=Dynamics(mdp.transitions)))
     share = evd / shared["optimal_value"]
     return {
