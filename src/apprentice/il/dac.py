@@ -36,9 +36,13 @@ from apprentice.config import check_fields
 from apprentice.data.dataset import Dataset
 from apprentice.errors import UserError
 from apprentice.il.gail import GAILDiscriminator
-from apprentice.il.offpolicy import OffPolicyImitation, OffPolicyImitationConfig, register_offpolicy
+from apprentice.il.offpolicy import (
+    OffPolicyImitation,
+    OffPolicyImitationConfig,
+    offpolicy_example,
+    register_offpolicy,
+)
 from apprentice.nn.networks import check_network_fields
-from apprentice.registry import Example
 from apprentice.rewards.adversary import demo_network
 from apprentice.rewards.discriminator import REWARD_FORMS
 from apprentice.rewards.learned import LearnedReward
@@ -185,20 +189,5 @@ register_offpolicy(
     "DAC (Kostrikov et al. 2019): GAIL's discriminator, with absorbing states and a gradient "
     "penalty, rewarding an off-policy learner (SAC for Box actions, DQN for Discrete) from its "
     "relabelled replay; the reward lands in OUT/reward.",
-    Example(
-        env="CartPole-v1",
-        expert="scripted:cartpole",
-        demos=2,
-        steps=768,
-        settings=(
-            "learner.learning_starts=128",
-            "learner.train_freq=16",
-            "learner.gradient_steps=4",
-            "learner.batch_size=32",
-            "learner.buffer_size=1024",
-            "learner.hidden_sizes=32",
-            "checkpoint_every=256",
-            "disc_batch_size=32",
-        ),
-    ),
+    offpolicy_example("disc_batch_size=32"),
 )

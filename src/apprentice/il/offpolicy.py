@@ -633,6 +633,28 @@ def offpolicy_trainer(
     return train
 
 
+def offpolicy_example(*settings: str) -> Example:
+    """An off-policy imitation method's registered example, with ``settings`` added.
+
+    DQN on CartPole-v1 for 768 env steps, a checkpoint every 256 (so that a stopped run has one
+    to continue from).
+    """
+    learner = ("learning_starts=128", "train_freq=16", "gradient_steps=4", "batch_size=32")
+    return Example(
+        env="CartPole-v1",
+        expert="scripted:cartpole",
+        demos=2,
+        steps=768,
+        settings=(
+            *(f"learner.{item}" for item in learner),
+            "learner.buffer_size=1024",
+            "learner.hidden_sizes=32",
+            "checkpoint_every=256",
+            *settings,
+        ),
+    )
+
+
 def register_offpolicy(cls: type[OffPolicyImitation], summary: str, example: Example) -> None:
     """Register ``cls``: its learner is built by the run (``--set learner.FIELD=V``)."""
     register(
@@ -650,40 +672,11 @@ register_offpolicy(
     SQIL,
     "SQIL (Reddy et al. 2020): an off-policy learner (DQN for Discrete actions, SAC for Box) "
     "rewarded 1 on demonstrated transitions and 0 on its own.",
-    Example(
-        env="CartPole-v1",
-        expert="scripted:cartpole",
-        demos=2,
-        steps=768,
-        settings=(
-            "learner.learning_starts=128",
-            "learner.train_freq=16",
-            "learner.gradient_steps=4",
-            "learner.batch_size=32",
-            "learner.buffer_size=1024",
-            "learner.hidden_sizes=32",
-            "checkpoint_every=256",
-        ),
-    ),
+    offpolicy_example(),
 )
 register_offpolicy(
     IQLearn,
     "IQ-Learn (Garg et al. 2021): inverse soft-Q learning on DQN or SAC; no discriminator. "
     "The reward it implies lands in OUT/reward.",
-    Example(
-        env="CartPole-v1",
-        expert="scripted:cartpole",
-        demos=2,
-        steps=768,
-        settings=(
-            "learner.learning_starts=128",
-            "learner.train_freq=16",
-            "learner.gradient_steps=4",
-            "learner.batch_size=32",
-            "learner.buffer_size=1024",
-            "learner.hidden_sizes=32",
-            "checkpoint_every=256",
-            "reward_steps=50",
-        ),
-    ),
+    offpolicy_example("reward_steps=50"),
 )

@@ -20,6 +20,7 @@ for the forms and the sign convention).
 
 from __future__ import annotations
 
+from abc import ABC, abstractmethod
 from collections.abc import Sequence
 from typing import Any
 
@@ -93,7 +94,7 @@ def demo_network(
     return net
 
 
-class Adversary:
+class Adversary(ABC):
     """A discriminator against ``demos``, trained by :meth:`step` (see the module docstring).
 
     Args:
@@ -155,9 +156,9 @@ class Adversary:
         """The last step's loss and accuracies."""
 
     # -- what an algorithm says ---------------------------------------------------------------
+    @abstractmethod
     def raw_logits(self, rows: Rows) -> torch.Tensor:
         """The logit of each row (absorbing rows are replaced by ``z_abs`` afterwards)."""
-        raise NotImplementedError(f"{type(self).__name__} must say how it scores a row")
 
     def penalty(self, expert: Rows, learner: Rows) -> torch.Tensor | float:
         """A regulariser added to :meth:`loss` (none by default)."""
