@@ -7,6 +7,7 @@ import json
 import os
 from dataclasses import replace
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -83,30 +84,46 @@ def test_a_stopped_offpolicy_cell_continues_from_its_checkpoint(
     assert not calls and again["curve"] == result["curve"] and again["env_steps"] == 1536
 
 
-EXPERTS = """
+def expert_suite(task: str, learner: str, settings: str, references: str) -> str:
+    """An expert suite of one cell, ``learner`` on ``task`` seed 0, with stable-baselines3's beside."""
+    return f"""
 name = "expert-peer-test"
-title = "TD3 on Pendulum, apprentice's and stable-baselines3's"
+title = "{learner} on {task}, apprentice's and stable-baselines3's"
 kind = "expert"
 
 [grid]
-task = ["Pendulum-v1"]
-learner = ["td3"]
+task = ["{task}"]
+learner = ["{learner}"]
 seed = [0]
 
-[settings.td3]
-steps = 1000
-time = "5m"
-target_fraction = 100.0
-eval_every = 500
+[settings.{learner}]
+{settings}
 
 [references]
-eval_episodes = 2
-expert_score = -150.0
+{references}
 
 [[peers]]
 lib = "stable-baselines3"
-learners = ["td3"]
+learners = ["{learner}"]
 """
+
+
+EXPERTS = expert_suite(
+    "Pendulum-v1",
+    "td3",
+    'steps = 1000\ntime = "5m"\ntarget_fraction = 100.0\neval_every = 500',
+    "eval_episodes = 2\nexpert_score = -150.0",
+)
+
+
+def peer_cells(tmp_path: Path, text: str) -> tuple[Any, list[Any], Any, dict[str, Any]]:
+    """The suite of ``text``, its cells (ours, then stable-baselines3's), its kind and references."""
+    path = tmp_path / "suite.toml"
+    path.write_text(text)
+    suite = load_suite(path)
+    cells = suite.cells(peers=["stable-baselines3"])
+    kind = kinds.get("expert")
+    return suite, cells, kind, kind.prepare(suite, cells[0], None)
 
 
 def test_a_stable_baselines3_expert_cell_keeps_the_same_budget(
@@ -114,20 +131,14 @@ def test_a_stable_baselines3_expert_cell_keeps_the_same_budget(
 ) -> None:
     import sys
 
-    path = tmp_path / "suite.toml"
-    path.write_text(EXPERTS)
-    suite = load_suite(path)
-    cell = next(
-        c for c in suite.cells(peers=["stable-baselines3"]) if c.params["lib"] != "apprentice"
-    )
-    kind = kinds.get("expert")
-    shared = kind.prepare(suite, cell, None)
+    suite, (_, cell), kind, shared = peer_cells(tmp_path, EXPERTS)
     with pytest.raises(Exception, match="--peer stable-baselines3="):
         kind.run(suite, cell, shared)  # no Python given for it
     monkeypatch.setenv(kinds.PEER_PYTHON.format(lib="STABLE_BASELINES3"), sys.executable)
     result = kind.run(suite, cell, shared)
-    # the target (100 x -150, far below any return) is met at the first evaluation
-    assert result["stopped"] == "target" and result["env_steps"] == 500
+    # the target (100 x -150, far below any return) is met at the first evaluation; the run
+    # stops at the next step (stable-baselines3 stops a run only from a step's callback)
+    assert result["stopped"] == "target" and result["env_steps"] == 501
     assert [e["env_steps"] for e in result["target_evaluations"]] == [500]
     assert result["normalized"] == pytest.approx(
         (result["return"] - shared["random"]) / (shared["expert"] - shared["random"])
@@ -137,9 +148,54 @@ def test_a_stable_baselines3_expert_cell_keeps_the_same_budget(
 
 def test_an_expert_suite_refuses_a_peer_it_cannot_run(tmp_path: Path) -> None:
     path = tmp_path / "suite.toml"
-    path.write_text(EXPERTS.replace('learners = ["td3"]', 'learners = ["td3=ppo"]'))
-    with pytest.raises(UserError, match="has no 'ppo' here; it runs td3, sac, crossq"):
+    path.write_text(EXPERTS.replace('learners = ["td3"]', 'learners = ["td3=acktr"]'))
+    with pytest.raises(UserError) as refused:
         load_suite(path)
+    assert str(refused.value) == (
+        f"{path}: [[peers]] stable-baselines3 has no 'acktr' here; it runs auto, ppo, a2c, "
+        "trpo, dqn, sac, td3, crossq"
+    )
+    path.write_text(EXPERTS.replace('learners = ["td3"]', 'learners = ["td3=ppo"]'))
+    with pytest.raises(UserError, match=r"rl-zoo has no ppo settings for Pendulum-v1 \(bench/"):
+        load_suite(path)  # the zoo's table has no PPO entry for Pendulum: refused before any cell
+    path.write_text(EXPERTS.replace("eval_every = 500", "eval_every = 500\npeer_settings = 'sb3'"))
+    with pytest.raises(UserError, match=r"\[settings.td3\]: peer_settings 'sb3': give rl-zoo or"):
+        load_suite(path)
+
+
+SAME_SETTINGS = expert_suite(
+    "CartPole-v1",
+    "ppo",
+    "steps = 3000\ntarget_fraction = 0.01\nstop_at_target = false\neval_every = 0.3\n"
+    'peer_settings = "apprentice"\nset = ["learning_rate=0.002"]',
+    "eval_episodes = 3",
+)
+
+
+def test_a_stable_baselines3_cell_trains_with_the_apprentice_cells_settings(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import sys
+
+    suite, (ours, theirs), kind, shared = peer_cells(tmp_path, SAME_SETTINGS)
+    monkeypatch.setenv(kinds.PEER_PYTHON.format(lib="STABLE_BASELINES3"), sys.executable)
+    records = [kind.run(suite, cell, shared) for cell in (ours, theirs)]
+    for record in records:
+        # 32 copies x 32 steps a rollout on both sides: the same 3 rollouts, each one checked
+        # after its update (900 steps, 30% of the cell's, have passed since the last check)
+        assert record["env_steps"] == 3072 and record["stopped"] == "budget"
+        assert [e["env_steps"] for e in record["target_evaluations"]] == [1024, 2048, 3072]
+        assert record["normalized"] == pytest.approx(
+            (record["return"] - shared["random"]) / (shared["expert"] - shared["random"])
+        )
+        # the target (1% of 500) is met at the first check; training went on to the budget
+        assert record["target_reached"] == "yes" and record["steps_to_target"] == 1024
+        assert 0 < record["time_to_target_s"] < record["train_s"] - record["eval_s"]
+        assert record["steps_per_second"] > 0 and 0 < record["simulator_limit_fraction"] < 1
+    settings = json.loads(records[1]["peer_settings"])
+    assert records[1]["peer_settings_from"] == "apprentice's config"
+    assert settings["n_envs"] == 32 and settings["learning_rate"] == "lin_0.002"  # the --set
+    assert settings["policy_kwargs"]["net_arch"] == {"pi": [64, 64], "vf": [64, 64]}
 
 
 def test_a_cell_takes_its_share_of_the_cores(monkeypatch: pytest.MonkeyPatch) -> None:

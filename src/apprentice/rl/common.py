@@ -449,8 +449,8 @@ class FlatParams:
 
     An optimizer over the single flat parameter steps (and gradients clip) in a handful of tensor
     operations instead of a handful per parameter tensor; for the small networks of classic
-    control that halves the cost of a gradient step (``benchmarks/rl_vs_sb3.py`` measures the
-    learners). The modules keep working as before: their parameters still receive gradients, and
+    control that halves the cost of a gradient step (``apprentice bench run rl-vs-sb3`` measures
+    the learners against stable-baselines3's). The modules keep working as before: their parameters still receive gradients, and
     ``load_state_dict`` (the default, copying) writes through the views. What replaces a
     parameter instead (``copy.deepcopy``, ``load_state_dict(assign=True)``, ``.to()``) cuts it off
     from the optimizer; :meth:`zero_grad` then raises rather than let training stall silently.

@@ -72,8 +72,8 @@ class DQNConfig(LearnerConfig):
     """DQN settings; the defaults are the rl-zoo's CartPole-v1 ones on 4 env copies.
 
     DQN on CartPole is seed-sensitive with them (as in stable-baselines3): after 60k steps,
-    seeds 0/1/2 scored 227/102/492 (``benchmarks/rl_vs_sb3.py``); the test uses a seed that
-    learns.
+    seeds 0/1/2 scored 227/102/492 (the earlier run of what is now ``apprentice bench run
+    rl-vs-sb3``); the test uses a seed that learns.
     """
 
     algo: ClassVar[str] = "dqn"

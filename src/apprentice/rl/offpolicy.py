@@ -278,8 +278,8 @@ class OffPolicyActorCritic(OffPolicyLearner):
         """Torch threads: ``config.threads``, or (when 0) every core for layers 128 wide or more.
 
         A SAC gradient step with (256, 256) networks and 256-row minibatches took 10.9 ms on one
-        thread and 6.8 ms on two on this project's 2-core machine (``benchmarks/experts.py
-        --gradient-steps``); narrower networks stay on one.
+        thread and 6.8 ms on two on this project's 2-core machine (``benchmarks/gradient_steps.py``);
+        narrower networks stay on one.
         """
         if self.config.threads > 0:
             return self.config.threads

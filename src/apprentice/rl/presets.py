@@ -12,7 +12,7 @@ Each file holds one table per env id (and a ``default`` table for tasks it has n
     ["LunarLander-v3".measured]        # what this preset scored here, and the command
     score = 251.0
     seeds = 3
-    command = "python benchmarks/experts.py --env LunarLander-v3 --algo ppo"
+    command = "apprentice bench run experts --only task=LunarLander-v3 --out DIR"
     setting = "LunarLander-v3's defaults"  # what the score is of (default: the env's defaults)
 
 The measured score is of the env's own settings: a run that changes them (``--env-set``,

@@ -7,7 +7,8 @@ the learner's callback:
 - ``time_s`` (``--time 30m``) ends training at the first update past that wall time;
 - ``target`` (``--target R``) evaluates the policy (most likely actions, ``eval_episodes``
   episodes on the env's own reward) every ``eval_every`` env steps and ends training once the
-  mean return reaches ``R``;
+  mean return reaches ``R`` (with ``stop_at_target`` False, a benchmark's, it trains on and the
+  evaluations say when ``R`` was first reached);
 - after the first ``ESTIMATE_AFTER_S`` seconds it prints a note with the run's expected wall
   time, from the env steps/s of the seconds since ``ESTIMATE_FROM_S`` (past the start-up, and
   past the random steps of an off-policy learner, when they are that short).
@@ -80,6 +81,9 @@ class Budget:
     """Env steps between the evaluations of ``target``."""
     eval_episodes: int = 10
     """Episodes of each of those evaluations."""
+    stop_at_target: bool = True
+    """Whether reaching ``target`` ends training (False: the evaluations go on to the end of the
+    budget, recording when the target was first reached)."""
     estimate: bool = True
     """Print the expected wall time after the first seconds."""
 
@@ -117,7 +121,10 @@ class Watch:
     stopped: str = "budget"
     """``budget``, ``time`` or ``target``."""
     evaluations: list[dict[str, float]] = field(default_factory=list)
-    """``{"env_steps", "train_s", "mean_return"}`` of every target evaluation."""
+    """``{"env_steps", "train_s", "eval_s", "mean_return"}`` of every target evaluation:
+    ``train_s`` is the clock when it began, ``eval_s`` the seconds of the evaluations before it."""
+    eval_s: float = 0.0
+    """Seconds of the target's evaluations so far (part of the clock)."""
     expected_s: float | None = None
     """The expected wall time printed (None until then)."""
     _t0: float | None = field(default=None, init=False, repr=False)
@@ -145,6 +152,7 @@ class Watch:
         assert self._next_eval is not None
         if b.target is not None and learner.env_steps >= self._next_eval:
             self._next_eval = learner.env_steps + b.eval_every
+            began = time.perf_counter()
             result = evaluate(
                 learner.policy,
                 self._env(),
@@ -156,10 +164,12 @@ class Watch:
                 {
                     "env_steps": float(learner.env_steps),
                     "train_s": elapsed,
+                    "eval_s": self.eval_s,
                     "mean_return": result.mean_return,
                 }
             )
-            if result.mean_return >= b.target:
+            self.eval_s += time.perf_counter() - began
+            if result.mean_return >= b.target and b.stop_at_target:
                 self.stopped = "target"
                 return False
         return None
@@ -205,6 +215,7 @@ class Watch:
         if self.budget.target is not None:
             out["target"] = self.budget.target
             out["target_evaluations"] = self.evaluations
+            out["eval_s"] = self.eval_s
         if self.expected_s is not None:
             out["expected_train_s"] = self.expected_s
         return out
