@@ -7,6 +7,7 @@ import json
 import os
 from dataclasses import replace
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -168,6 +169,18 @@ def test_a_driver_capped_by_apprentice_threads_caps_its_cells(
         cell_threads(None, 1)
 
 
+def _first_cell(tmp_path: Path, text: str) -> tuple[dict[str, Any], dict[str, Any]]:
+    """The result of the first cell of the suite ``text``, run here, and its group's shared."""
+    path = tmp_path / "suite.toml"
+    path.write_text(text)
+    suite = load_suite(path)
+    cell = suite.cells()[0]
+    kind = kinds.get(suite.kind)
+    assert kind.prepare is not None
+    shared = kind.prepare(suite, cell, None)
+    return kind.run(suite, cell, shared), shared
+
+
 EVD = """
 name = "evd-test"
 title = "MaxEnt IRL on a small object world"
@@ -195,12 +208,7 @@ def test_an_evd_cell_learns_on_its_seeds_world_as_apprentice_train_does(tmp_path
     from apprentice.irl.maxent import MaxEntConfig, expected_value_difference, maxent_irl
     from apprentice.rl.planning import optimal_policy
 
-    path = tmp_path / "suite.toml"
-    path.write_text(EVD)
-    suite = load_suite(path)
-    cell = suite.cells()[0]
-    kind = kinds.get("evd")
-    result = kind.run(suite, cell, kind.prepare(suite, cell, None))
+    result, _ = _first_cell(tmp_path, EVD)
 
     env = gym.make("apprentice/ObjectWorld-v0", size=8, n_objects=12, layout_seed=1)
     mdp = env.unwrapped.mdp  # type: ignore[attr-defined]
@@ -211,3 +219,126 @@ def test_an_evd_cell_learns_on_its_seeds_world_as_apprentice_train_does(tmp_path
     assert result["evd"] == pytest.approx(evd, rel=1e-9)  # the world of the cell's seed
     assert 0.0 < result["score"] <= 1.0
     assert result["score"] == pytest.approx(1.0 - evd / result["optimal_value"])
+
+
+NEAT = """
+name = "neat-test"
+title = "NEAT-IRL on a 3x3 grid"
+kind = "irl"
+
+[grid]
+task = ["corner"]
+learner = ["neat-irl"]
+demos = [2]
+seed = [3]
+
+[settings.neat-irl]
+set = ["population_size=10", "generations=2"]
+
+[references]
+metrics = "optimal-actions"
+
+[references.worlds.corner]
+env = "apprentice/GridWorld-v0"
+size = 3
+actions = 5
+goals = [[0, 2]]
+features = "goal-distance"
+horizon = 2
+"""
+
+
+def test_an_irl_cell_learns_on_its_world_as_apprentice_train_does(tmp_path: Path) -> None:
+    from apprentice.config import build_config
+    from apprentice.data import Dataset, collect
+    from apprentice.envs import make
+    from apprentice.irl.neat_irl import NEATIRLConfig, neat_irl
+    from apprentice.rl.planning import expert_agreement, optimal_policy
+
+    result, _ = _first_cell(tmp_path, NEAT)
+
+    world = {"size": 3, "actions": 5, "goals": [[0, 2]], "features": "goal-distance"}
+    with make("apprentice/GridWorld-v0", **world, horizon=2) as env:
+        mdp = env.unwrapped.mdp  # type: ignore[attr-defined]
+        demos = collect(optimal_policy(mdp), env, n_episodes=2, seed=3, deterministic=True)
+        dataset = Dataset.from_trajectories(demos, env=env)
+    config = build_config(NEATIRLConfig, ["population_size=10", "generations=2"])
+    alone = neat_irl(mdp, dataset, config, seed=3, progress=False)
+    # the world of its task, the demonstrations of its seed, the learner's own figures beside
+    assert result["score"] == result["optimal_share"] == expert_agreement(mdp, alone.policy)
+    assert result["expert_agreement"] == result["score"]  # NEAT-IRL's own figure agrees
+    assert result["agreement"] == alone.agreement and result["generations"] == 2
+    assert result["goals_demonstrated"] == 1 and result["train_s"] > 0.0
+    assert "random" not in result  # the share itself: no normalization asked
+
+
+CAR = """
+name = "car-test"
+title = "Apprenticeship learning on the sensor car, one RL step"
+kind = "irl"
+
+[grid]
+task = ["car"]
+learner = ["max-margin"]
+demos = [1]
+seed = [0]
+
+[settings.max-margin]
+algo = "apprenticeship"
+set = ["method=max-margin", "discount=0.99", "max_iterations=1", "rl_steps=1024", "mc_episodes=1"]
+
+[references]
+expert = "scripted:sensor-car"
+normalize = true
+eval_episodes = 2
+
+[references.worlds.car]  # 200 steps an episode (1,000 in the suite)
+env = "apprentice/SensorCar-v0"
+max_episode_steps = 200
+
+[references.conditions.jittered]
+random_start = true
+"""
+
+
+def test_an_apprenticeship_cell_keeps_its_margins_and_the_true_return(tmp_path: Path) -> None:
+    result, shared = _first_cell(tmp_path, CAR)
+
+    assert shared["demos"].trajectories[0].truncated  # scripted:sensor-car does not crash
+    assert result["score"] == pytest.approx(
+        (result["return"] - result["random"]) / (result["expert"] - result["random"])
+    )
+    assert result["iterations"] == 1 and len(result["margins"]) == 2
+    assert result["final_margin"] == result["margins"][-1] and len(result["gains"]) == 1
+    assert result["mixture_distance"] >= 0.0 and result["env_steps"] == 1024
+    assert 0.0 <= result["terminated_rate"] <= 1.0
+    assert 0.0 <= result["jittered_terminated_rate"] <= 1.0 and "jittered_return" in result
+    assert "headline" not in result and "jittered_headline" not in result
+
+
+@pytest.mark.parametrize(
+    ("edit", "message"),
+    [
+        (("goals = [[0, 2]]", "goal = [[0, 2]]"), "task 'corner': GridWorldConfig: unknown field"),
+        (('env = "apprentice/GridWorld-v0"', 'env = "CartPole-v1"'), "CartPole-v1 refuses"),
+        (('task = ["corner"]', 'task = ["CartPole-v1"]'), "CartPole-v1 has no known dynamics"),
+        (
+            ('metrics = "optimal-actions"', 'expert = "human"'),
+            "expert is 'optimal' or 'scripted:NAME'",
+        ),
+        (('learner = ["neat-irl"]', 'learner = ["bc"]'), "learner 'bc': unknown reward-learning"),
+        (
+            ("[settings.neat-irl]", '[settings.neat-irl]\nalgo = "neat"'),
+            "learner 'neat-irl': unknown",
+        ),
+        (('metrics = "optimal-actions"', "normalize = 1"), "normalize is true or false"),
+    ],
+)
+def test_an_irl_suite_refuses_bad_input_in_one_line(
+    tmp_path: Path, edit: tuple[str, str], message: str
+) -> None:
+    path = tmp_path / "suite.toml"
+    path.write_text(NEAT.replace(*edit))
+    with pytest.raises(UserError, match=message) as caught:
+        load_suite(path)
+    assert str(caught.value).startswith(str(path)) and "\n" not in str(caught.value)

@@ -129,3 +129,4 @@ def test_a_text_column_counts_its_values() -> None:
     assert _column([1, 2]) == "1.50"
     assert _column(["target", "time", "target"]) == "target 2/3, time 1/3"
     assert _column([]) == ""
+    assert _column([[71.8, 2.414], [3, 1.0]]) == "71.80 2.41; 3.00 1.00"  # a figure per iteration

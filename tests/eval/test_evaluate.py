@@ -23,6 +23,7 @@ def test_known_policy_known_returns_and_success():
     assert good.normalized is None
     bad = evaluate(ConstantPolicy(0), count_env(), n_episodes=4, seed=0)
     assert bad.mean_return == 0.0 and bad.success_rate == 0.0
+    assert good.terminated_rate == 1.0  # CountEnv terminates at its horizon
 
 
 def test_success_rate_is_none_when_env_reports_none():
@@ -30,6 +31,7 @@ def test_success_rate_is_none_when_env_reports_none():
     result = evaluate(scripted_expert("cartpole"), env, n_episodes=4, seed=0)
     assert result.success_rate is None
     assert result.mean_return == 500.0 and result.lengths == (500,) * 4
+    assert result.terminated_rate == 0.0  # every episode cut by the time limit
 
 
 def test_normalized_score():

@@ -39,7 +39,7 @@ def per_episode() -> Iterator[str]:
 
 
 def test_the_shipped_metrics_are_registered_by_their_modules() -> None:
-    assert set(registered_metrics()) == {"returns", "driving", "highway"}
+    assert set(registered_metrics()) == {"returns", "driving", "highway", "optimal-actions"}
     assert metric("driving").headline == "distance"
     with pytest.raises(UserError, match="--metrics: 'nope' is not one of returns"):
         metric("nope")
@@ -60,3 +60,24 @@ def test_a_per_episode_table_shows_the_score_under_its_headline(per_episode: str
     assert last["episode"] == "normalized" and last["distance"] == pytest.approx(1.0)
     assert report.data["normalized"] == pytest.approx(1.0)  # the expert is the policy
     assert report.data["references"]["expert"] == pytest.approx(500.0)
+
+
+def test_optimal_actions_scores_the_share_of_states_whose_action_is_optimal() -> None:
+    import numpy as np
+
+    from apprentice.envs import make
+    from apprentice.rl.planning import TabularPolicy, optimal_policy
+
+    world = {"size": 3, "actions": 5, "goals": [[0, 2]], "features": "coords"}
+    with make("apprentice/GridWorld-v0", **world) as env:
+        mdp = env.unwrapped.mdp  # type: ignore[attr-defined]
+    chosen = metric("optimal-actions")
+    args = {"n_envs": 1, "seed": 0, "deterministic": True}
+    best = chosen.measure(optimal_policy(mdp), "apprentice/GridWorld-v0", 1, **args, **world)
+    assert best.figures == {"optimal_share": 1.0}
+    stay = np.zeros((9, 5))
+    stay[:, 4] = 1.0  # stay put: optimal on the goal (row 0, col 2) alone
+    still = chosen.measure(TabularPolicy(stay), "apprentice/GridWorld-v0", 1, **args, **world)
+    assert still.figures["optimal_share"] == pytest.approx(1 / 9)
+    with pytest.raises(UserError, match="CartPole-v1 has no known dynamics"):
+        chosen.measure(optimal_policy(mdp), "CartPole-v1", 1, **args)

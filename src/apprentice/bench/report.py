@@ -198,9 +198,15 @@ def _fmt(values: Sequence[float]) -> str:
 
 
 def _column(values: Sequence[Any]) -> str:
-    """A column's cell: the mean of numbers, else each text with its count (``target 2/3``)."""
+    """A column's cell: the mean of numbers, else each text with its count (``target 2/3``).
+
+    Lists of numbers (a figure per iteration) are each run's, to two decimals, ``;`` between
+    runs.
+    """
     if not values:
         return ""
+    if all(isinstance(v, list) and all(isinstance(x, int | float) for x in v) for v in values):
+        return "; ".join(" ".join(f"{float(x):.2f}" for x in v) for v in values)
     if all(isinstance(v, int | float) and not isinstance(v, bool) for v in values):
         mean = float(np.mean(values))
         if all(float(v).is_integer() for v in values) and mean.is_integer():

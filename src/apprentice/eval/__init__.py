@@ -3,7 +3,7 @@
 Importing the package registers every metric (:mod:`apprentice.eval.metrics`).
 """
 
-from apprentice.eval import driving, highway
+from apprentice.eval import driving, highway, tabular
 from apprentice.eval.evaluate import (
     EvalResult,
     References,
@@ -27,4 +27,5 @@ __all__ = [
     "normalized_score",
     "registered_metrics",
     "summarize",
+    "tabular",
 ]

@@ -53,6 +53,9 @@ class EvalResult:
     mean_length: float
     success_rate: float | None
     """Fraction of episodes whose last ``info`` reported success; None if the env reports none."""
+    terminated_rate: float
+    """Fraction of episodes that ended by termination (a crash, a goal reached), not by a time
+    limit or the end of the collection."""
     normalized: float | None
     """Expert-normalized mean return, when references were given."""
     returns: tuple[float, ...]
@@ -95,6 +98,7 @@ def summarize(
         max_return=float(returns.max()),
         mean_length=float(lengths.mean()),
         success_rate=success,
+        terminated_rate=float(np.mean([t.terminated for t in trajectories])),
         normalized=None if references is None else normalized_score(mean, references),
         returns=tuple(float(r) for r in returns),
         lengths=tuple(int(n) for n in lengths),
@@ -232,6 +236,7 @@ def _returns(
         "std_return": result.std_return,
         "median_return": result.median_return,
         "mean_length": result.mean_length,
+        "terminated_rate": result.terminated_rate,
     }
     if result.success_rate is not None:
         figures["success_rate"] = result.success_rate
@@ -241,6 +246,7 @@ def _returns(
         {"metric": "std_return", "value": result.std_return},
         {"metric": "median_return", "value": result.median_return},
         {"metric": "mean_length", "value": result.mean_length},
+        {"metric": "terminated_rate", "value": result.terminated_rate},
         {"metric": "success_rate", "value": result.success_rate},
     ]
     return Measured(figures=figures, rows=rows, data=result.to_dict(), episodes=[result])
@@ -248,7 +254,7 @@ def _returns(
 
 register_metric(
     "returns",
-    summary="returns, lengths, success rate, expert-normalized score",
+    summary="returns, lengths, termination and success rates, expert-normalized score",
     headline="return",
     measure=_returns,
     most_envs=25,

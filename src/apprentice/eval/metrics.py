@@ -9,7 +9,9 @@ modules of :mod:`apprentice.eval` register theirs where they define them:
 - ``driving`` (:mod:`apprentice.eval.driving`): the Duckietown thesis's survival time, distance,
   lateral deviation and infractions, medians over episodes;
 - ``highway`` (:mod:`apprentice.eval.highway`): highway-env's collision and merge rates, speed
-  and return.
+  and return;
+- ``optimal-actions`` (:mod:`apprentice.eval.tabular`): on a world with known dynamics, the
+  share of states whose most likely action is optimal under the true reward.
 
 ``apprentice eval --metrics NAME`` and a suite's ``[references] metrics = NAME`` read this
 registry; neither knows the metrics by name.

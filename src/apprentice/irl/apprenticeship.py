@@ -947,6 +947,8 @@ def train(config: ApprenticeshipConfig, task: Task) -> Trained:
         "iterations": len(res.margins) - 1,
         "converged": bool(res.converged),
         "margins": [float(t) for t in res.margins],
+        "final_margin": float(res.margins[-1]),
+        "gains": [float(g) for g in res.gains],
         "mixture_weights": [float(x) for x in res.mixture_weights],
         "mixture_distance": float(res.mixture_distance),
         "best_index": int(res.best_index),
@@ -956,6 +958,7 @@ def train(config: ApprenticeshipConfig, task: Task) -> Trained:
     return Trained(
         policy=res.stationary_policy if res.stationary_policy is not None else res.best_policy,
         reward=res.reward,
+        env_steps=0 if stationary else figures["iterations"] * config.rl_steps,  # the RL steps'
         figures=figures,
         headline=f"{figures['iterations']} iterations, margin {res.margins[-1]:.4f}, "
         f"||mu - mu_E|| {res.mixture_distance:.4f}",

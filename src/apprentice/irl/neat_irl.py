@@ -39,8 +39,8 @@ every ``Q(s, .)`` alike, so the optimal policy of ``R`` is the evolved greedy po
 With the defaults (0.05 each) each of the two terms moves the fitness by at most 0.05, so they
 mostly order genomes of equal agreement. Over the grids tried while building this (5 x 5 and
 7 x 7, one to three goals, 10 seeds each) they raised the mean agreement over all states by about
-0.05 on the hardest and left it within noise elsewhere; ``benchmarks/irl_neat.py`` measures the
-ablation (both 0) on the two-goal grid.
+0.05 on the hardest and left it within noise elsewhere; the ``irl-neat`` suite measures the
+ablation (both 0) on every grid (``apprentice bench run irl-neat --out DIR``).
 
 **Features.** A network generalises from a handful of pairs only through what its inputs make
 simple. ``goal-distance`` features (the Manhattan distance to each goal cell of
@@ -50,7 +50,7 @@ always sum to the same number, so NEAT must grow a hidden node, and it does. Fro
 demonstrations of length 2 it matches the expert on every state with one goal, and with two
 whenever the demonstrations head to both goals (from those of one goal alone nobody can place
 the other). ``coords`` (row and column) leave the goals' places to be inferred from the pairs:
-enough for one goal, not for two from 8 pairs (``benchmarks/irl_neat.py`` has the figures).
+enough for one goal, not for two from 8 pairs (the ``irl-neat`` suite has the figures).
 
 **Network.** Feed-forward, ``sum`` aggregation, starting from the inputs fully connected to one
 output and no hidden node (NEAT grows structure). The output node is linear by default

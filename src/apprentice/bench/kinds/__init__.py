@@ -10,13 +10,15 @@ least the kind's ``metric``. One module per kind, each registering itself:
 - :mod:`~apprentice.bench.kinds.imitation`: an imitation or reward learner, as ``apprentice train``;
 - :mod:`~apprentice.bench.kinds.expert`: an RL expert, as ``apprentice expert train``;
 - :mod:`~apprentice.bench.kinds.evd`: maximum-entropy IRL on a tabular world (EVD);
+- :mod:`~apprentice.bench.kinds.irl`: a reward learner on a named world, scored by a metric
+  (the true return, the share of states with an optimal action), its own figures beside;
 - :mod:`~apprentice.bench.kinds.noop`: the executor's own cost.
 
 What they share (scoring by a metric of :mod:`apprentice.eval.metrics`, learning curves, peer
 scripts) is :mod:`~apprentice.bench.kinds.common`.
 """
 
-from apprentice.bench.kinds import evd, expert, imitation, noop
+from apprentice.bench.kinds import evd, expert, imitation, irl, noop
 from apprentice.bench.kinds.common import (
     EVAL_SEED,
     PEER_PYTHON,
@@ -37,6 +39,7 @@ __all__ = [
     "expert",
     "get",
     "imitation",
+    "irl",
     "kinds",
     "mean_return",
     "measure",

@@ -87,11 +87,17 @@ def mean_return(policy: Any, env_id: str, episodes: int, **env_kwargs: Any) -> f
     return float(played(policy, env_id, episodes, **env_kwargs).mean_return)
 
 
-def measure(policy: Any, task: str, references: Mapping[str, Any]) -> dict[str, float]:
+def measure(
+    policy: Any,
+    task: str,
+    references: Mapping[str, Any],
+    env_kwargs: Mapping[str, Any] | None = None,
+) -> dict[str, float]:
     """A policy's figures on ``task``, by the metric the suite's ``[references]`` name.
 
     The metric is one of :func:`apprentice.eval.metrics`; ``headline`` is the figure
     normalized scores are of (the metric's own unless ``[references] headline`` names another).
+    ``env_kwargs`` make the task (a world's layout), ``[references] eval_env_kwargs`` on top.
     """
     from apprentice.eval import metric
 
@@ -104,7 +110,7 @@ def measure(policy: Any, task: str, references: Mapping[str, Any]) -> dict[str, 
         n_envs=min(episodes, chosen.most_envs),
         seed=int(references.get("eval_seed", EVAL_SEED)),
         deterministic=True,
-        **dict(references.get("eval_env_kwargs", {})),
+        **{**dict(env_kwargs or {}), **dict(references.get("eval_env_kwargs", {}))},
     )
     out = dict(measured.figures)
     named = str(references.get("headline", chosen.headline))
@@ -215,7 +221,7 @@ MEASURING = {
     "eval_episodes": f"episodes of each score (default {EVAL_EPISODES})",
     "eval_seed": f"episode i of a score is reset with seed eval_seed + i (default {EVAL_SEED})",
     "metrics": "what a cell measures: a metric of `apprentice eval --metrics` (returns, "
-    "driving, highway; default returns)",
+    "driving, highway, optimal-actions; default returns)",
     "headline": "the measured figure scores are normalized on (default: the metrics' own: "
     "return, mean_return, distance); success_rate for win rates",
     "eval_env_kwargs": "keyword arguments of the task when scored (tracks = 'eval': held-out "
