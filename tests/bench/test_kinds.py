@@ -278,7 +278,7 @@ title = "Apprenticeship learning on the sensor car, one RL step"
 kind = "irl"
 
 [grid]
-task = ["car"]
+task = ["apprentice/SensorCar-v0"]
 learner = ["max-margin"]
 demos = [1]
 seed = [0]
@@ -291,10 +291,6 @@ set = ["method=max-margin", "discount=0.99", "max_iterations=1", "rl_steps=1024"
 expert = "scripted:sensor-car"
 normalize = true
 eval_episodes = 2
-
-[references.worlds.car]  # 200 steps an episode (1,000 in the suite)
-env = "apprentice/SensorCar-v0"
-max_episode_steps = 200
 
 [references.conditions.jittered]
 random_start = true
