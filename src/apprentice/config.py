@@ -54,7 +54,9 @@ def parse_overrides(
     A field that is itself a config is set by a dotted name, ``bc.learning_rate=1e-4``; its
     keyword argument is then a whole config with that field changed (for an optional config
     that defaults to None, such as GAIL's ``bc``, one built from its defaults: setting a field
-    switches it on).
+    switches it on). Such a field is also set whole: ``bc=default`` (its defaults) or, when it
+    is optional, ``bc=none``. Items apply in order, so ``bc=none`` after a preset's ``bc.*``
+    items switches the warm start off, and ``bc.epochs=3`` after it switches it on again.
     """
     hints = typing.get_type_hints(config_class)
     names = {f.name for f in dataclasses.fields(config_class)}
@@ -74,6 +76,10 @@ def parse_overrides(
             )
         if dot:
             nested.setdefault(head, []).append(f"{rest}={text}")
+            out.pop(head, None)  # after bc=none: switched on again, from the defaults
+        elif _config_class(hints[key]) is not None:
+            nested.pop(key, None)  # the whole config replaces the fields set before it
+            out[key] = _whole(hints[key], key, text.strip(), shown)
         else:
             out[key] = _convert(hints[key], text.strip(), shown)
     for head, sub in nested.items():
@@ -91,6 +97,21 @@ def _config_class(hint: Any) -> Any:
         return hint
     args = [a for a in typing.get_args(hint) if a is not type(None)]
     return args[0] if len(args) == 1 and dataclasses.is_dataclass(args[0]) else None
+
+
+def _whole(hint: Any, key: str, text: str, item: str) -> Any:
+    """A config field set whole: ``default`` (its defaults) or ``none`` (an optional one off)."""
+    sub = _config_class(hint)
+    optional = type(None) in typing.get_args(hint)
+    if text.lower() == "default":
+        return sub()
+    if optional and text.lower() in ("none", "null"):
+        return None
+    raise UserError(
+        f"--set {item!r}: {key} is a {sub.__name__}: give {key}=default"
+        + (f", {key}=none" if optional else "")
+        + f" or its fields, {key}.FIELD=VALUE"
+    )
 
 
 def _convert(hint: Any, text: str, item: str) -> Any:

@@ -211,3 +211,112 @@ def test_an_evd_cell_learns_on_its_seeds_world_as_apprentice_train_does(tmp_path
     assert result["evd"] == pytest.approx(evd, rel=1e-9)  # the world of the cell's seed
     assert 0.0 < result["score"] <= 1.0
     assert result["score"] == pytest.approx(1.0 - evd / result["optimal_value"])
+
+
+ROWS = """
+name = "rows-test"
+title = "reference policies beside BC and a warm-started GAIL on CartPole"
+kind = "imitation"
+columns = ["return", "of_expert", "start_return"]
+
+[grid]
+task = ["CartPole-v1"]
+learner = ["expert", "random", "always-left", "bc", "gail-bc"]
+demos = [2]
+seed = [0]
+
+[settings.expert]
+policy = "expert"
+
+[settings.random]
+policy = "random"
+
+[settings.always-left]
+policy = "constant:0"
+
+[settings.bc]
+set = ["epochs=5"]
+
+[settings.gail-bc]
+algo = "gail"
+steps = 256
+set = [
+    "learner.n_envs=4", "learner.n_steps=32", "learner.batch_size=64", "learner.n_epochs=1",
+    "disc_batch_size=32", "bc=default", "bc.epochs=5",
+]
+
+[references]
+expert = "scripted:cartpole"
+demo_episodes = 2
+eval_episodes = 3
+"""
+
+
+def test_reference_rows_and_a_warm_start_are_scored_as_the_learners_are(tmp_path: Path) -> None:
+    from apprentice.bench.report import _column, build
+
+    path = tmp_path / "suite.toml"
+    path.write_text(ROWS)
+    suite = load_suite(path)
+    kind = kinds.get("imitation")
+    cells = suite.cells()
+    shared = kind.prepare(suite, cells[0], None)
+    got = {str(c.params["learner"]): kind.run(suite, c, shared) for c in cells}
+
+    expert, rnd, left = got["expert"], got["random"], got["always-left"]
+    assert expert["return"] == shared["expert"] and expert["normalized"] == 1.0
+    assert expert["of_expert"] == 1.0 and expert["train_s"] == 0.0 and expert["env_steps"] == 0
+    assert rnd["return"] == shared["random"] and rnd["normalized"] == 0.0  # the 0 of the score
+    assert 8 <= left["return"] <= 11 and left["mean_length"] == left["return"]  # falls at once
+    assert all(r["eval_s"] > 0 and "figures" not in r for r in (expert, rnd, left))
+
+    bc, gail = got["bc"], got["gail-bc"]
+    assert bc["figures"]["bc"]["epochs"] == 5 and "start_return" not in bc
+    assert gail["env_steps"] >= 256 and gail["figures"]["learner"]["n_envs"] == 4
+    start = {k.removeprefix("start_"): v for k, v in gail.items() if k.startswith("start_")}
+    assert {"return", "mean_length", "normalized", "of_expert", "eval_s"} <= set(start)
+    assert start["normalized"] == (start["return"] - rnd["return"]) / (
+        expert["return"] - rnd["return"]
+    )
+
+    records = [
+        {"cell": dict(c.params), "key": c.key, "status": "ok", "result": got[c.params["learner"]]}
+        for c in cells
+    ]
+    lines = build(suite.to_dict(), records, render=False).markdown().splitlines()
+    header = next(line for line in lines if line.startswith("| task |")).split(" | ")
+    rows = {line.split(" | ")[1]: line.split(" | ") for line in lines if "| CartPole-v1 |" in line}
+    assert list(rows) == ["expert", "random", "always-left", "bc", "gail-bc"]  # the grid's order
+    column = header.index("apprentice: start_return")  # its BC pretraining alone
+    assert rows["gail-bc"][column] == _column([start["return"]]) and rows["bc"][column] == ""
+
+
+@pytest.mark.parametrize(
+    ("settings", "message"),
+    [
+        (
+            'policy = "expert"\nalgo = "bc"',
+            r"\[settings.row\] policy is scored as it is, with no 'algo'",
+        ),
+        (
+            'policy = "constant:7"',
+            r"\[settings.row\] policy on CartPole-v1: constant:7: not an action",
+        ),
+        ('policy = "human"', r"\[settings.row\] policy: expert, random, constant:ACTION"),
+        (
+            'tasks = ["Acrobot-v1"]',
+            r"\[settings.row\] tasks: a list of the grid's tasks \(CartPole",
+        ),
+    ],
+)
+def test_a_reference_row_or_a_row_s_tasks_refused_in_one_line(
+    tmp_path: Path, settings: str, message: str
+) -> None:
+    path = tmp_path / "suite.toml"
+    path.write_text(
+        'name = "bad"\ntitle = "bad"\nkind = "imitation"\n[grid]\ntask = ["CartPole-v1"]\n'
+        f'learner = ["row"]\ndemos = [1]\nseed = [0]\n[settings.row]\n{settings}\n'
+    )
+    with pytest.raises(UserError, match=message) as caught:
+        load_suite(path)
+    assert "\n" not in str(caught.value) and str(path) in str(caught.value)

@@ -81,6 +81,19 @@ def test_only_keeps_the_named_values_of_an_axis(tmp_path: Path) -> None:
         suite.cells(only={"demos": ["3"]})
 
 
+def test_a_learner_s_tasks_pick_its_cells_and_leave_its_key_alone(tmp_path: Path) -> None:
+    text = GOOD.replace('task = ["CartPole-v1"]', 'task = ["CartPole-v1", "Acrobot-v1"]')
+    everywhere = load_suite(write(tmp_path, text)).cells()
+    only = load_suite(
+        write(tmp_path, text.replace("steps = 2048", 'steps = 2048\ntasks = ["Acrobot-v1"]'))
+    )
+    gail = [c for c in only.cells() if c.params["learner"] == "gail"]
+    assert {c.params["task"] for c in gail} == {"Acrobot-v1"} and len(gail) == 4
+    assert len([c for c in only.cells() if c.params["learner"] == "bc"]) == 8  # untouched
+    assert all("tasks" not in c.settings for c in gail)  # the same cells as the full grid's
+    assert {c.key for c in gail} <= {c.key for c in everywhere}
+
+
 def test_only_on_the_command_line_is_refused_in_one_line_before_anything_runs(
     tmp_path: Path,
 ) -> None:
@@ -109,6 +122,8 @@ def test_only_on_the_command_line_is_refused_in_one_line_before_anything_runs(
         (('learners = ["gail"]', 'learners = ["gail=smile"]'), "imitation has no 'smile'"),
         (('learners = ["gail"]', 'learners = ["airl"]'), "'airl' is not in the grid"),
         (("[quick]", "[quick"), "not valid TOML"),
+        (("steps = 2048", 'steps = 2048\ntasks = ["Pendulum-v1"]'), "tasks: a list of the grid's"),
+        (("steps = 2048", 'steps = 2048\ntasks = "CartPole-v1"'), "got 'CartPole-v1'"),
     ],
 )
 def test_a_bad_suite_is_refused_in_one_line(

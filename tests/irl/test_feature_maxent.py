@@ -266,7 +266,7 @@ def test_demonstrations_without_features_are_refused():
 
 @pytest.mark.filterwarnings("ignore:.*merge-v0 is out of date")
 def test_merge_v0_pieces_run_and_agree():
-    """Tiny sizes: not a learning test (benchmarks/highway_merge.py is), but every piece runs."""
+    """Tiny sizes: not a learning test (the highway-merge suite is), but every piece runs."""
     from apprentice.envs import make_vec
     from apprentice.envs.highway import FEATURE_NAMES, driving_features
     from apprentice.experts import resolve_expert

@@ -334,6 +334,23 @@ def test_parse_overrides_types_optional_and_tuple_fields() -> None:
         parse_overrides(DeepMaxEntConfig, ["discount=high"])
 
 
+def test_a_config_field_is_set_whole_and_the_later_item_wins() -> None:
+    from apprentice.config import parse_overrides
+    from apprentice.il import BCConfig, DAggerConfig, GAILConfig
+
+    preset = ["bc.epochs=15", "bc.patience=3"]
+    assert parse_overrides(GAILConfig, [*preset, "bc=none"]) == {"bc": None}  # from scratch
+    on = parse_overrides(GAILConfig, ["bc=none", "bc.epochs=3"])["bc"]
+    assert on == BCConfig(epochs=3)  # a field after none switches it on, from the defaults
+    assert parse_overrides(GAILConfig, [*preset, "bc=default"]) == {"bc": BCConfig()}
+    with pytest.raises(UserError, match=r"^--set 'bc=yes': bc is a BCConfig: give bc=default, "):
+        parse_overrides(GAILConfig, ["bc=yes"])
+    with pytest.raises(
+        UserError, match="give bc=default or its fields"
+    ):  # DAgger's is not optional
+        parse_overrides(DAggerConfig, ["bc=none"])
+
+
 def test_auto_threads_gives_a_cnn_every_core_up_to_the_cap(monkeypatch) -> None:
     import os
 

@@ -18,6 +18,7 @@ measures) and the grid of its cells::
 
     [settings.gail]              # what every cell of a learner gets (the kind lists the fields)
     steps = 200_000
+    tasks = ["CartPole-v1"]      # any kind with a task axis: only these tasks of the grid
 
     [references]                 # what the kind measures scores against
     expert = "preset"
@@ -61,7 +62,8 @@ FIELDS = {
     "kind": "the cell kind: what one cell runs",
     "grid": "the axes of the grid, each a list",
     "quick": "axes that --quick puts in place of the grid's",
-    "settings": "per learner (or '*' for all): the kind's settings of its cells",
+    "settings": "per learner (or '*' for all): the kind's settings of its cells, and tasks: "
+    "the only tasks of the grid its cells run",
     "references": "what scores are measured against (the kind lists the fields)",
     "published": "figures quoted beside ours: task, learner, demos, score, source",
     "peers": "other libraries run as cells: lib, version, learners, tasks, demos",
@@ -73,6 +75,9 @@ PUBLISHED_FIELDS = ("task", "learner", "demos", "score", "source")
 PEER_FIELDS = ("lib", "version", "learners", "tasks", "demos", "about")
 LIB = "apprentice"
 """The ``lib`` of our own cells."""
+TASKS = "tasks"
+"""A learner's setting in any kind with a ``task`` axis: the only tasks its cells run (a row the
+others' tasks cannot or need not have). It picks cells and is not part of their settings."""
 
 
 @dataclass(frozen=True)
@@ -208,14 +213,17 @@ class Suite:
         libs = [(LIB, None), *((p.lib, p) for p in self.peers if p.lib in peers)]
         for values in itertools.product(*(grid[a] for a in axes)):
             params = dict(zip(axes, values, strict=True))
+            settings = self.settings_for(params.get("learner"))
+            tasks = settings.pop(TASKS, None)
+            if tasks is not None and params.get("task") not in tasks:
+                continue
             for lib, peer in libs:
                 point = {**params, "lib": lib}
                 if peer is not None:
                     if not peer.covers(params):
                         continue
                     point["learner"] = peer.theirs(params.get("learner"))
-                settings = self.settings_for(params.get("learner"))
-                out.append(Cell(self.name, self.kind, point, settings))
+                out.append(Cell(self.name, self.kind, point, dict(settings)))
         return out
 
     def to_dict(self) -> dict[str, Any]:
@@ -351,12 +359,20 @@ def suite_from_dict(data: Mapping[str, Any], where: str = "suite") -> Suite:
         isinstance(v, Mapping) for v in settings.values()
     ):
         raise fail("[settings]: a table per learner, e.g. [settings.gail] steps = 200000")
+    known = [*kind.settings, *([TASKS] if "task" in kind.axes else [])]
+    tasks = (*grid.get("task", ()), *quick.get("task", ()))
     for learner, values in settings.items():
-        bad = sorted(set(values) - set(kind.settings))
+        bad = sorted(set(values) - set(known))
         if bad:
             raise fail(
                 f"[settings.{learner}]: unknown field {bad[0]!r}; {kind.name} cells take "
-                f"{', '.join(kind.settings) or 'none'}"
+                f"{', '.join(known) or 'none'}"
+            )
+        only = values.get(TASKS, tasks)
+        if not isinstance(only, list | tuple) or not only or any(t not in tasks for t in only):
+            raise fail(
+                f"[settings.{learner}] tasks: a list of the grid's tasks ({', '.join(tasks)}), "
+                f"got {only!r}"
             )
     references = data.get("references", {})
     if not isinstance(references, Mapping):

@@ -24,7 +24,10 @@ METRICS_HELP = "; ".join(f"{m.name}: {m.summary}" for m in registered_metrics().
 
 def evaluate(
     policy: Annotated[
-        str, typer.Argument(help="Policy or run folder, `random` or `scripted:NAME`.")
+        str,
+        typer.Argument(
+            help="Policy or run folder, `random`, `scripted:NAME` or `constant:ACTION`."
+        ),
     ],
     env: Annotated[str, typer.Argument(help="Gymnasium environment id.")],
     episodes: Annotated[int, typer.Option(min=1, help="Number of evaluation episodes.")] = 100,

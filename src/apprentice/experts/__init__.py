@@ -8,10 +8,12 @@ from typing import Any
 import gymnasium as gym
 
 from apprentice.errors import UserError
+from apprentice.experts.constant import PREFIX as CONSTANT
+from apprentice.experts.constant import constant_policy
 from apprentice.experts.scripted import SCRIPTED, ScriptedPolicy, scripted_expert
 from apprentice.nn.policy import Policy, RandomPolicy, load_policy
 
-__all__ = ["SCRIPTED", "ScriptedPolicy", "resolve_expert", "scripted_expert"]
+__all__ = ["SCRIPTED", "ScriptedPolicy", "constant_policy", "resolve_expert", "scripted_expert"]
 
 
 def resolve_expert(
@@ -22,9 +24,10 @@ def resolve_expert(
     seed: int | None = None,
     env: Any = None,
 ) -> Policy:
-    """The policy named by ``spec``: random, scripted:NAME, human, a policy folder or a run.
+    """The policy named by ``spec``: random, scripted:NAME, constant:ACTION, human or a folder.
 
-    ``human`` is a person answering at the keyboard (:class:`~apprentice.experts.human.
+    A folder is a policy's or a run's; ``constant:ACTION`` takes ``ACTION`` in every state
+    (:mod:`~apprentice.experts.constant`). ``human`` is a person answering at the keyboard (:class:`~apprentice.experts.human.
     KeyboardExpert`); a run is a folder ``apprentice expert train`` or ``train`` wrote. The
     policy is checked against the environment's spaces. ``env``, the env (or vector env) it
     will act in, when there is one: a scripted controller is built for it (see
@@ -37,6 +40,8 @@ def resolve_expert(
         return KeyboardExpert(observation_space, action_space)
     if text == "random":
         return RandomPolicy(observation_space, action_space, seed=seed)
+    if text.startswith(CONSTANT):  # the same action everywhere (apprentice.experts.constant)
+        return constant_policy(text[len(CONSTANT) :], observation_space, action_space)
     if text.startswith("scripted:"):
         return scripted_expert(text.split(":", 1)[1], observation_space, action_space, env=env)
     policy = load_policy(text)  # a policy folder, or a run folder holding one

@@ -133,8 +133,9 @@ class BCConfig:
 IMAGE_PRESET = ("learning_rate=1e-3", "batch_size=64", "epochs=15", "patience=3")
 """BC on ~10k camera frames (``--preset lane-following``): the Duckietown lane-following
 thesis's recipe with a larger step (1e-3, batch 64, 15 epochs, patience 3). It leaves the network
-to ``auto`` (the Nature CNN), which drove RGB images best in ``benchmarks/lane_following.py``;
-the thesis's ``small-cnn`` drove the thresholded ones as well (``--set network=small-cnn``)."""
+to ``auto`` (the Nature CNN), which drove RGB images best in the lane-following table
+(``apprentice bench run lane-following``: bc-cnn); the thesis's ``small-cnn`` drove the
+thresholded ones as well (``--set network=small-cnn``)."""
 
 
 def check_bc(config: BCConfig, metadata: Any) -> None:

@@ -120,7 +120,7 @@ register_adversarial(
     "judgement of its transitions against the demonstrations; the reward lands in OUT/reward.",
     presets={
         # warm-started by the lane-following BC, with a replay buffer and a gentle PPO
-        # generator on 4 CarRacing copies (benchmarks/lane_following.py)
+        # generator on 4 CarRacing copies (`apprentice bench run lane-following`: gail-bc)
         "lane-following": (
             *(f"bc.{item}" for item in IMAGE_PRESET),
             "replay_size=8192",

@@ -25,7 +25,7 @@ class EvalArgs:
     """What ``apprentice eval`` evaluates, and how."""
 
     policy: str
-    """A policy or run folder, ``random`` or ``scripted:NAME``."""
+    """A policy or run folder, ``random``, ``scripted:NAME`` or ``constant:ACTION``."""
     env: str
     """Gymnasium environment id."""
     episodes: int = 100

@@ -4,12 +4,26 @@ A cell runs what ``apprentice train ALGO`` runs (:mod:`apprentice.runs.imitation
 learner and ``fit``) on the first ``demos`` episodes of the task's expert, and is scored by
 the expert-normalized figure of the suite's metric. A peer library's cells run its own script in
 its own Python on the same demonstrations (the GAIL paper's protocol).
+
+A grid learner whose settings name a ``policy`` is a reference row: that policy (the suite's
+expert, ``random``, ``constant:ACTION``, ``scripted:NAME`` or a saved one) scored as it is, as
+``apprentice eval`` scores it, with the same metric, so a learner's figures can be read beside
+the expert's and beside a policy that always takes one action.
+
+A cell's result holds every figure of the metric (``collision_rate``, ``distance``, ...), the
+``normalized`` score, ``of_expert`` (the headline figure over the expert's: a distance's share),
+``train_s``, ``eval_s`` (the scoring's seconds), ``env_steps`` and ``figures`` (the algorithm's
+own, as ``train.json`` holds them: feature MaxEnt's weights and gaps, BC's epochs). A learner
+warm-started by BC (GAIL's ``bc``) adds its warm start's figures, scored the same way, as
+``start_FIGURE`` (``start_distance``, ``start_normalized``): BC pretraining alone, from the same
+run.
 """
 
 from __future__ import annotations
 
 import json
 import tempfile
+import time
 from collections.abc import Mapping
 from dataclasses import replace
 from pathlib import Path
@@ -40,7 +54,11 @@ if TYPE_CHECKING:
     from apprentice.bench.suite import Cell, Suite
 
 
+EXPERT = "expert"
+"""A ``policy`` setting: the suite's expert (``[references] expert``) scored as a row."""
 IMITATION_SETTINGS = {
+    "policy": "score this policy as it is, in place of training one: expert (the suite's), "
+    "random, constant:ACTION, scripted:NAME or a policy folder (it takes no other setting)",
     "algo": "the registered algorithm this grid learner runs (default: its name); a variant "
     "such as bc-cnn is algo = 'bc' with its own set",
     "steps": "env steps of the RL learner in the loop (default: the learner's)",
@@ -72,6 +90,9 @@ def _check_imitation(suite: Suite, where: str) -> None:
     learners = suite.grid["learner"] + suite.quick.get("learner", ())
     for name in learners:
         given = suite.settings_for(name)
+        if "policy" in given:
+            _check_policy(suite, name, given, where)
+            continue
         try:
             algorithm = registry.get(str(given.get("algo", name)), "imitation", "reward")
         except UserError as exc:
@@ -137,6 +158,34 @@ def _check_imitation(suite: Suite, where: str) -> None:
                 )
 
 
+def _check_policy(suite: Suite, name: str, given: Mapping[str, Any], where: str) -> None:
+    """A reference row's policy: alone in its settings, and one that can act in each task."""
+    from apprentice.bench.suite import TASKS
+    from apprentice.envs import make
+    from apprentice.experts import resolve_expert
+
+    spec = given["policy"]
+    extra = sorted(set(given) - {"policy", TASKS})
+    if extra:
+        raise UserError(
+            f"{where}: [settings.{name}] policy is scored as it is, with no {extra[0]!r}; give "
+            "a trained row its own learner"
+        )
+    if not isinstance(spec, str) or not spec or spec == "human":
+        raise UserError(
+            f"{where}: [settings.{name}] policy: expert, random, constant:ACTION, "
+            f"scripted:NAME or a policy folder, got {spec!r}"
+        )
+    if spec == EXPERT:
+        return
+    for task in dict.fromkeys(given.get(TASKS, suite.grid["task"] + suite.quick.get("task", ()))):
+        with make(task) as env:
+            try:
+                resolve_expert(spec, env.observation_space, env.action_space, env=env)
+            except UserError as exc:
+                raise UserError(f"{where}: [settings.{name}] policy on {task}: {exc}") from exc
+
+
 def _prepare_imitation(
     suite: Suite, cell: Cell, cached: Mapping[str, Any] | None
 ) -> dict[str, Any]:
@@ -194,11 +243,57 @@ def _prepare_imitation(
     return shared
 
 
+def _task_expert(shared: Mapping[str, Any], meta: Any, seed: int) -> Any:
+    """The task's expert, as its group prepared it (a preset's files or ``scripted:NAME``)."""
+    expert = load_files(shared["files"]) if shared.get("files") else None
+    if expert is None:
+        from apprentice.experts import resolve_expert
+
+        expert = resolve_expert(
+            str(shared["expert_source"]), meta.observation_space, meta.action_space, seed=seed
+        )
+    return expert
+
+
+def _scored(policy: Any, task: str, suite: Suite, shared: Mapping[str, Any]) -> dict[str, Any]:
+    """A policy's figures by the suite's metric, its scores and the seconds they took."""
+    start = time.perf_counter()
+    figures = measure(policy, task, suite.references)
+    out: dict[str, Any] = {
+        **figures,
+        "normalized": normalized(figures["headline"], shared),
+        "random": shared["random"],
+        "expert": shared["expert"],
+        "eval_s": time.perf_counter() - start,
+    }
+    if float(shared["expert"]) != 0:
+        out["of_expert"] = figures["headline"] / float(shared["expert"])
+    return out
+
+
+def _run_policy(suite: Suite, cell: Cell, shared: Any) -> dict[str, Any]:
+    """A reference row: its policy scored as ``apprentice eval POLICY TASK`` scores it."""
+    from apprentice.envs import make
+    from apprentice.experts import resolve_expert
+
+    task, seed, spec = str(cell.params["task"]), int(cell.params["seed"]), cell.settings["policy"]
+    if spec == EXPERT:
+        policy = _task_expert(shared, shared["demos"].metadata, seed)
+    else:
+        with make(task) as env:  # a scripted controller is built for the task
+            policy = resolve_expert(
+                str(spec), env.observation_space, env.action_space, seed=seed, env=env
+            )
+    return {**_scored(policy, task, suite, shared), "env_steps": 0, "train_s": 0.0}
+
+
 def _run_imitation(suite: Suite, cell: Cell, shared: Any) -> dict[str, Any]:
     """Train the cell's learner as ``apprentice train`` does; score it."""
     lib = str(cell.params.get("lib", "apprentice"))
     if lib != "apprentice":
         return _run_peer(suite, cell, shared)
+    if "policy" in cell.settings:
+        return _run_policy(suite, cell, shared)
     from apprentice import registry
     from apprentice.registry import Task
     from apprentice.runs.imitation import build_learner, fit, settings
@@ -228,13 +323,7 @@ def _run_imitation(suite: Suite, cell: Cell, shared: Any) -> dict[str, Any]:
             folder = cell_folder(cell)
             config = replace(config, checkpoint_every=every)
         curve = Curve(task, shared, every, None if folder is None else folder / "curve.json")
-    expert = load_files(shared["files"]) if shared.get("files") else None
-    if expert is None:
-        from apprentice.experts import resolve_expert
-
-        expert = resolve_expert(
-            str(shared["expert_source"]), meta.observation_space, meta.action_space, seed=seed
-        )
+    expert = _task_expert(shared, meta, seed)
     trained, train_s = fit(
         algorithm,
         config,
@@ -253,18 +342,15 @@ def _run_imitation(suite: Suite, cell: Cell, shared: Any) -> dict[str, Any]:
     if curve is not None:  # evaluations out; the runs before a resumed one's in
         curve.settle(trained.env_steps)
         train_s += curve.before - curve.eval_s
-    figures = measure(trained.policy, task, suite.references)
     out: dict[str, Any] = {
-        **figures,
-        "normalized": normalized(figures["headline"], shared),
-        "random": shared["random"],
-        "expert": shared["expert"],
+        **_scored(trained.policy, task, suite, shared),
         "env_steps": trained.env_steps,
         "train_s": train_s,
+        "figures": dict(trained.figures),
     }
-    if trained.start_policy is not None:  # a BC warm start, scored as the run scores it
-        start = measure(trained.start_policy, task, suite.references)["headline"]
-        out["start_normalized"] = normalized(start, shared)
+    if trained.start_policy is not None:  # a BC warm start alone, scored the same way
+        start = _scored(trained.start_policy, task, suite, shared)
+        out.update({f"start_{k}": v for k, v in start.items() if k not in ("random", "expert")})
     if curve is not None:
         out["curve"] = curve.points
         out["reached"] = curve.reached
@@ -344,8 +430,8 @@ def _run_peer(suite: Suite, cell: Cell, shared: Any) -> dict[str, Any]:
 register_kind(
     CellKind(
         name="imitation",
-        summary="an imitation or reward learner from a task expert's demonstrations, scored "
-        "by the expert-normalized return",
+        summary="an imitation or reward learner from a task expert's demonstrations (or a "
+        "reference policy as it is), scored by the expert-normalized return",
         axes={"task": str, "learner": str, "demos": int, "seed": int},
         required=("task", "learner", "demos", "seed"),
         settings=IMITATION_SETTINGS,
