@@ -368,7 +368,9 @@ def suite_from_dict(data: Mapping[str, Any], where: str = "suite") -> Suite:
                 f"[settings.{learner}]: unknown field {bad[0]!r}; {kind.name} cells take "
                 f"{', '.join(known) or 'none'}"
             )
-        only = values.get(TASKS, tasks)
+        only = values.get(TASKS)
+        if only is None:
+            continue
         if not isinstance(only, list | tuple) or not only or any(t not in tasks for t in only):
             raise fail(
                 f"[settings.{learner}] tasks: a list of the grid's tasks ({', '.join(tasks)}), "
