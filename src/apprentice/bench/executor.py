@@ -8,6 +8,12 @@ in its record); the cells of a task wait for that task's ``prepare`` (its expert
 demonstrations and references), which runs once and is kept in the run folder. The driver writes each cell's record as it ends (workers on other
 machines need no shared disk). A cell that raises, or whose worker or node dies, is retried
 ``suite.retries`` times by Ray, then recorded as failed; the suite goes on.
+
+A cell that runs after others (a suite's ``[after]``) is submitted once they have ended: the
+files each left (its ``output``, sent back to the driver and kept in the run folder) are handed
+to it, so it may run on another machine. Its dependencies run first even where the run was not
+asked for them (``--only``); a finished one is not run again, unless its output is missing.
+When a dependency fails, its dependents are recorded as failed, naming it, without running.
 """
 
 from __future__ import annotations
@@ -17,15 +23,17 @@ import os
 import platform
 import socket
 import sys
+import tempfile
 import time
 import traceback
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, replace
 from datetime import UTC, datetime
+from pathlib import Path
 from typing import Any
 
 from apprentice.bench import kinds
-from apprentice.bench.store import Store
+from apprentice.bench.store import Store, read_files, write_files
 from apprentice.bench.suite import Cell, Suite
 from apprentice.errors import UserError
 from apprentice.progress import is_quiet
@@ -81,21 +89,64 @@ def _prepare_task(suite: Suite, cell: Cell, cached: Mapping[str, Any] | None) ->
     return kind.prepare(suite, cell, cached)
 
 
-def _cell_task(suite: Suite, cell: Cell, shared: Any) -> dict[str, Any]:
-    """One cell, on a worker: its result, wall time, host and versions."""
+def _cell_task(
+    suite: Suite, cell: Cell, shared: Any, inputs: Sequence[Mapping[str, bytes]] = ()
+) -> dict[str, Any]:
+    """One cell, on a worker: its result, wall time, host, versions and output files.
+
+    ``inputs`` are the outputs of the cells it runs after, written to folders here.
+    """
     import ray
 
     _one_thread()
-    start = time.perf_counter()
-    result = kinds.get(suite.kind).run(suite, cell, shared)
+    with tempfile.TemporaryDirectory(prefix="apprentice-bench-cell-") as tmp:
+        folders = []
+        for i, files in enumerate(inputs):
+            write_files(Path(tmp) / f"input-{i}", files)
+            folders.append(str(Path(tmp) / f"input-{i}"))
+        (Path(tmp) / "output").mkdir()
+        cell = replace(cell, inputs=tuple(folders), output=str(Path(tmp) / "output"))
+        start = time.perf_counter()
+        result = kinds.get(suite.kind).run(suite, cell, shared)
+        wall = time.perf_counter() - start
+        output = read_files(Path(tmp) / "output")
     return {
         "result": result,
-        "wall_s": time.perf_counter() - start,
+        "wall_s": wall,
         "host": _host(),
         "node": ray.get_runtime_context().get_node_id(),
         "versions": versions(),
         "threads": int(os.environ.get(THREADS, "1")),
+        "output": output,
     }
+
+
+def with_dependencies(cells: Sequence[Cell]) -> list[Cell]:
+    """``cells`` and every cell they run after, each once, each after its dependencies."""
+    out: dict[str, Cell] = {}
+
+    def add(cell: Cell) -> None:
+        for dep in cell.after:
+            add(dep)
+        out.setdefault(cell.key, cell)
+
+    for cell in cells:
+        add(cell)
+    return list(out.values())
+
+
+def _todo(cells: Sequence[Cell], store: Store) -> list[Cell]:
+    """The cells to run: those not finished, and the finished ones whose output lacks.
+
+    A finished cell runs again when a cell to run reads its output and the folder has none
+    (``cells`` are in dependency order).
+    """
+    done = store.finished()
+    keys = {c.key for c in cells if c.key not in done}
+    for cell in reversed(cells):  # a dependent before its dependencies
+        if cell.key in keys:
+            keys.update(d.key for d in cell.after if not store.has_output(d.key))
+    return [c for c in cells if c.key in keys]
 
 
 def _one_thread() -> None:
@@ -135,10 +186,10 @@ def run_suite(
     """
     start = time.perf_counter()
     kind = kinds.get(suite.kind)
+    cells = with_dependencies(cells)
     with store.writing():
         store.save_suite(suite.to_dict())
-        done = store.finished()
-        todo = [c for c in cells if c.key not in done]
+        todo = _todo(cells, store)
         if not todo:
             return Outcome(len(cells), len(cells), 0, 0, time.perf_counter() - start)
         if not address:  # a local Ray listens on the loopback address only
@@ -214,14 +265,23 @@ def _drive(
     progress: bool,
     echo: Any,
 ) -> int:
-    """Submit the groups' preparations and the cells; record each as it ends."""
+    """Submit the groups' preparations and the cells; record each as it ends.
+
+    A cell that runs after others is submitted once they have ended well.
+    """
     options = {"max_retries": suite.retries, "retry_exceptions": True}
     prepare = ray.remote(_prepare_task).options(num_cpus=1, **options)
     cell_task = ray.remote(_cell_task).options(num_cpus=kind.cpus, **options)
     shared_refs: dict[str, Any] = {}
     preparing: dict[Any, str] = {}
     pending: dict[Any, Cell] = {}
-    for cell in todo:
+    needed = {d.key for c in todo for d in c.after}
+    """Cells whose output a cell of this run reads."""
+    running = {c.key for c in todo}
+    """Cells of this run not yet ended."""
+    blocked = [c for c in todo if not _ready(c, running)]
+
+    def submit(cell: Cell) -> None:
         group = kind.group(cell)
         if group is not None and kind.prepare is not None and group not in shared_refs:
             ref = prepare.remote(suite, cell, store.shared(group))
@@ -229,9 +289,21 @@ def _drive(
             preparing[ref] = group
         shared = None if group is None else shared_refs.get(group)
         working = replace(cell, folder=str(store.cell_folder(cell.key)))
-        pending[cell_task.remote(suite, working, shared)] = cell
+        inputs = [store.output(d.key) for d in cell.after]
+        pending[cell_task.remote(suite, working, shared, inputs)] = cell
+
+    for cell in todo:
+        if cell not in blocked:
+            submit(cell)
     failed = 0
     bar = _Bar(len(todo), progress and not is_quiet(), suite.name)
+
+    def finish(record: dict[str, Any]) -> None:
+        store.append(record)
+        bar.advance()
+        if echo is not None and not bar.shown:
+            echo(_line(record, kind.metric, bar.done, len(todo)))
+
     with bar:
         while pending:
             waiting = list(preparing) + list(pending)
@@ -246,6 +318,7 @@ def _drive(
                         store.save_shared(group, ray.get(ref), kinds.SAVED)
                     continue
                 cell = pending.pop(ref)
+                running.discard(cell.key)
                 record = _record(suite, cell)
                 try:
                     got = ray.get(ref)
@@ -253,18 +326,53 @@ def _drive(
                     record.update(status="failed", error=_error_text(exc))
                     failed += 1
                 else:
+                    output = got.pop("output", {})
+                    if output or cell.key in needed:
+                        store.save_output(cell.key, output)
                     record.update(status="ok", **got)
-                store.append(record)
+                finish(record)
                 store.drop_cell_folder(cell.key)
-                bar.advance()
+                if record["status"] != "ok":
+                    failed += _fail_dependents(suite, cell, record, blocked, running, finish)
+                for later in [c for c in blocked if _ready(c, running)]:
+                    blocked.remove(later)
+                    submit(later)
                 bar.status(running=round((total_cpus - free) / kind.cpus), failed=failed)
-                if echo is not None and not bar.shown:
-                    echo(_line(record, kind.metric, bar.done, len(todo)))
     return failed
 
 
+def _ready(cell: Cell, running: set[str]) -> bool:
+    """Whether every cell ``cell`` runs after has ended well in this run or an earlier one."""
+    return not any(d.key in running for d in cell.after)
+
+
+def _fail_dependents(
+    suite: Suite,
+    cell: Cell,
+    record: Mapping[str, Any],
+    blocked: list[Cell],
+    running: set[str],
+    finish: Any,
+) -> int:
+    """Record every cell that runs after the failed ``cell`` (through others too) as failed."""
+    count = 0
+    for later in [c for c in blocked if any(d.key == cell.key for d in c.after)]:
+        if later not in blocked:  # recorded already, through another failed dependency
+            continue
+        blocked.remove(later)
+        running.discard(later.key)
+        failed = _record(suite, later)
+        failed.update(
+            status="failed",
+            error=f"not run: the cell it runs after, {cell.label}, failed: {record['error']}",
+        )
+        finish(failed)
+        count += 1 + _fail_dependents(suite, later, failed, blocked, running, finish)
+    return count
+
+
 def _record(suite: Suite, cell: Cell) -> dict[str, Any]:
-    return {
+    out = {
         "key": cell.key,
         "suite": suite.name,
         "kind": suite.kind,
@@ -273,6 +381,9 @@ def _record(suite: Suite, cell: Cell) -> dict[str, Any]:
         "seed": cell.params.get("seed"),
         "finished": datetime.now(UTC).isoformat(timespec="seconds"),
     }
+    if cell.after:
+        out["after"] = [d.key for d in cell.after]
+    return out
 
 
 def _line(record: Mapping[str, Any], metric: str, done: int, total: int) -> str:

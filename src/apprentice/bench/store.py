@@ -14,6 +14,8 @@ A run folder (``--out``) holds:
 - ``cells/KEY/``: a running cell's checkpoints (cells whose learner saves them: the
   off-policy imitation learners), removed when its record is written; a cell stopped with the
   run (a session's end, a killed machine) continues from them when the suite runs again;
+- ``outputs/KEY/``: what a finished cell left for the cells that run after it (a suite's
+  ``[after]``: a policy folder), so a rerun's dependents read it without running it again;
 - ``.lock``: held while a run writes, so two runs never write one folder.
 
 A rerun skips every cell whose latest record is ``ok``; failed cells run again.
@@ -113,6 +115,28 @@ class Store:
         """Remove a recorded cell's checkpoints: a rerun of the suite skips the cell."""
         shutil.rmtree(self.cell_folder(key), ignore_errors=True)
 
+    # -- what cells leave for the cells that run after them -------------------------------
+    def output_folder(self, key: str) -> Path:
+        """Where the output of the cell ``key`` is kept (``outputs/KEY``)."""
+        return self.folder / "outputs" / key
+
+    def has_output(self, key: str) -> bool:
+        """Whether the cell ``key`` left an output (perhaps empty) here."""
+        return self.output_folder(key).is_dir()
+
+    def output(self, key: str) -> dict[str, bytes]:
+        """The cell's output: its files by path relative to its folder."""
+        return read_files(self.output_folder(key))
+
+    def save_output(self, key: str, files: Mapping[str, bytes]) -> None:
+        """Keep a cell's output (replacing an older one), whole or not at all."""
+        final = self.output_folder(key)
+        tmp = final.with_name(f".{key}.partial")
+        shutil.rmtree(tmp, ignore_errors=True)
+        write_files(tmp, files)
+        shutil.rmtree(final, ignore_errors=True)
+        tmp.rename(final)
+
     # -- the suite ------------------------------------------------------------------------
     def suite(self) -> dict[str, Any] | None:
         """The suite the folder's records belong to (None for a new folder)."""
@@ -151,6 +175,26 @@ class Store:
             yield
         finally:
             os.close(fd)
+
+
+def read_files(root: Path) -> dict[str, bytes]:
+    """Every file under ``root`` by its path relative to it (a folder sent to another machine)."""
+    return {
+        p.relative_to(root).as_posix(): p.read_bytes()
+        for p in sorted(root.rglob("*"))
+        if p.is_file()
+    }
+
+
+def write_files(root: Path, files: Mapping[str, bytes]) -> None:
+    """Write what :func:`read_files` read into ``root`` (made if missing)."""
+    root.mkdir(parents=True, exist_ok=True)
+    for name, data in files.items():
+        path = root / name
+        if not path.resolve().is_relative_to(root.resolve()):
+            raise DataError(f"a cell's output names {name!r}, outside its folder")
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_bytes(data)
 
 
 def _cut_torn_tail(fd: int) -> None:

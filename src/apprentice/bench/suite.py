@@ -34,6 +34,20 @@ measures) and the grid of its cells::
     version = "1.0.1"
     learners = ["bc", "dagger", "gail", "airl"]
 
+A kind whose cells read another cell's output (``teams``: BC on the PPO row's won games) also
+takes ``[after]``: a learner's cells run after the cell at their own grid point with the axes
+it names changed, and read what that cell left (its policy)::
+
+    [after]
+    bc = "ppo"                           # the cell of learner ppo at the same task and seed
+    gail = { learner = "ppo", seed = 0 } # every gail cell reads the ppo cell of seed 0
+    both = ["ppo", "trpo"]               # several, read in this order
+
+The executor runs a cell's dependencies first (cells the run was not asked for included), keeps
+each one's output in the run folder, so a rerun reuses a finished dependency, and records the
+dependents of a failed cell as failed, naming it. A dependency outside the grid, or a cycle, is
+refused when the file is loaded.
+
 The suites of the README's tables ship in the package (``apprentice bench list``); any other
 file is given by its path. :func:`load_suite` refuses an unknown field, axis, task or learner
 in one line, so that a typo never costs a night of cells.
@@ -67,6 +81,7 @@ FIELDS = {
     "peers": "other libraries run as cells: lib, version, learners, tasks, demos",
     "retries": "how often a failed cell is retried before it is recorded as failed",
     "columns": "figures of a cell's result the report shows beside the score (means over seeds)",
+    "after": "per learner: the cells its cells run after and read the output of (see above)",
 }
 """Top-level fields of a suite file and what each holds."""
 PUBLISHED_FIELDS = ("task", "learner", "demos", "score", "source")
@@ -120,17 +135,26 @@ class Cell:
     folder: str | None = field(default=None, compare=False)
     """Where the cell may keep checkpoints for a rerun to continue from (the run sets it; not
     part of the cell's :attr:`key`)."""
+    after: tuple[Cell, ...] = ()
+    """The cells this one runs after and reads the output of (the suite's ``[after]``)."""
+    inputs: tuple[str, ...] = field(default=(), compare=False)
+    """Where, on the worker, the output of each of :attr:`after` lies (the run sets it)."""
+    output: str | None = field(default=None, compare=False)
+    """A folder, on the worker, for what the cells that run after this one read (the run sets
+    it; what the cell leaves there is kept in the run folder)."""
 
     @property
     def key(self) -> str:
-        """What identifies the cell's result: its kind, grid point and settings, hashed.
+        """What identifies the cell's result: its kind, grid point, settings and dependencies.
 
         The suite's name is not part of it, so a cell that two suites share is run once in a
-        folder that holds both.
+        folder that holds both. A dependency's key is part of it: a changed dependency is a new
+        cell.
         """
-        text = json.dumps(
-            {"kind": self.kind, "params": self.params, "settings": self.settings}, sort_keys=True
-        )
+        body: dict[str, Any] = {"kind": self.kind, "params": self.params, "settings": self.settings}
+        if self.after:
+            body["after"] = [c.key for c in self.after]
+        text = json.dumps(body, sort_keys=True)
         return hashlib.sha1(text.encode()).hexdigest()[:16]
 
     @property
@@ -159,6 +183,8 @@ class Suite:
     about: str = ""
     retries: int = 2
     columns: tuple[str, ...] = ()
+    after: Mapping[str, tuple[Mapping[str, Any], ...]] = field(default_factory=dict)
+    """learner -> the axes changed to reach each cell its cells run after."""
     source: str = ""
     """Where it was read from."""
 
@@ -215,8 +241,27 @@ class Suite:
                         continue
                     point["learner"] = peer.theirs(params.get("learner"))
                 settings = self.settings_for(params.get("learner"))
-                out.append(Cell(self.name, self.kind, point, settings))
+                after = self._after(params, ()) if peer is None else ()
+                out.append(Cell(self.name, self.kind, point, settings, after=after))
         return out
+
+    def _after(self, params: Mapping[str, Any], chain: tuple[str, ...]) -> tuple[Cell, ...]:
+        """The cells the cell at ``params`` runs after, each with its own; a cycle is refused."""
+        out = []
+        for change in self.after.get(str(params.get("learner")), ()):
+            point = {**params, **change}
+            label = Cell(self.name, self.kind, point).label
+            here = (*chain, Cell(self.name, self.kind, params).label)
+            if label in here:
+                cycle = " -> ".join((*here[here.index(label) :], label))
+                raise UserError(
+                    f"{self.source or self.name}: [after] a cycle: {cycle}; a cell cannot run "
+                    "after itself"
+                )
+            deps = self._after(point, here)
+            settings = self.settings_for(point.get("learner"))
+            out.append(Cell(self.name, self.kind, {**point, "lib": LIB}, settings, after=deps))
+        return tuple(out)
 
     def to_dict(self) -> dict[str, Any]:
         """The suite as JSON (a run folder keeps it, so ``bench report`` needs no file)."""
@@ -243,6 +288,11 @@ class Suite:
             ],
             "retries": self.retries,
             "columns": list(self.columns),
+            **(
+                {"after": {k: [dict(c) for c in v] for k, v in self.after.items()}}
+                if self.after
+                else {}
+            ),
             "source": self.source,
         }
 
@@ -270,6 +320,9 @@ class CellKind:
     """``prepare(suite, first_cell, cached) -> shared``: ``cached`` is what an earlier run
     saved of it (:data:`SAVED` keys), so a rerun does not train the expert again."""
     cpus: float = 1.0
+    after: str = ""
+    """What a cell does with the output of the cells it runs after (empty: it reads none, and
+    a suite of the kind may have no ``[after]``)."""
 
 
 SAVED = ("files", "random", "expert", "expert_source")
@@ -375,6 +428,7 @@ def suite_from_dict(data: Mapping[str, Any], where: str = "suite") -> Suite:
     columns = data.get("columns", [])
     if not isinstance(columns, list) or not all(isinstance(c, str) for c in columns):
         raise fail("columns is a list of result fields, e.g. columns = ['collision_rate']")
+    after = _after_table(data.get("after", {}), kind, grid, quick, where)
     suite = Suite(
         name=data["name"],
         title=data["title"],
@@ -388,10 +442,53 @@ def suite_from_dict(data: Mapping[str, Any], where: str = "suite") -> Suite:
         about=str(data.get("about", "")),
         retries=retries,
         columns=tuple(columns),
+        after=after,
         source=where,
     )
+    if after:  # a cycle is found while the cells are listed
+        suite.cells()
+        suite.cells(quick=True)
     kind.check(suite, where)
     return suite
+
+
+def _after_table(
+    table: Any,
+    kind: CellKind,
+    grid: Mapping[str, tuple[Any, ...]],
+    quick: Mapping[str, tuple[Any, ...]],
+    where: str,
+) -> dict[str, tuple[dict[str, Any], ...]]:
+    """``[after]`` checked: learners of the grid, each naming cells of the grid."""
+    if not table:
+        return {}
+    if not kind.after:
+        raise UserError(f"{where}: [after]: {kind.name} cells read no other cell's output")
+    if not isinstance(table, Mapping):
+        raise UserError(f"{where}: [after] must be a table, e.g. [after] bc = 'ppo'")
+    values = {a: set(grid.get(a, ())) | set(quick.get(a, ())) for a in (*grid, *quick)}
+    out: dict[str, tuple[dict[str, Any], ...]] = {}
+    for learner, given in table.items():
+        if learner not in values.get("learner", ()):
+            raise UserError(f"{where}: [after] {learner!r} is not a learner of the grid")
+        entries = given if isinstance(given, list) else [given]
+        changes = []
+        for entry in entries:
+            change = {"learner": entry} if isinstance(entry, str) else entry
+            if not isinstance(change, Mapping) or not change:
+                raise UserError(
+                    f"{where}: [after] {learner}: give a learner or a table of axes, e.g. "
+                    "{ learner = 'ppo', seed = 0 }"
+                )
+            for axis, value in change.items():
+                if value not in values.get(axis, ()):
+                    raise UserError(
+                        f"{where}: [after] {learner}: {axis} = {value!r} is no cell of the grid "
+                        f"(its {axis}: {', '.join(map(str, sorted(values.get(axis, ()), key=str))) or 'none'})"
+                    )
+            changes.append(dict(change))
+        out[learner] = tuple(changes)
+    return out
 
 
 def _axes(

@@ -1,11 +1,17 @@
-"""The ``noop`` kind: a cell that sleeps, keeps a core busy, or fails: the executor's own cost."""
+"""The ``noop`` kind: a cell that sleeps, keeps a core busy, or fails: the executor's own cost.
+
+A cell leaves its score in its output (``score.json``) and reads those of the cells it runs
+after (``[after]``) into ``inputs``: what the tests of dependent cells check.
+"""
 
 from __future__ import annotations
 
 import hashlib
+import json
 import os
 import sys
 import time
+from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from apprentice.bench.suite import CellKind, register_kind
@@ -31,7 +37,12 @@ def _run_noop(suite: Suite, cell: Cell, shared: Any) -> dict[str, Any]:
     if cell.settings.get("fail"):
         raise RuntimeError("this cell fails on purpose (its suite sets fail = true)")
     digest = hashlib.sha1(cell.key.encode()).digest()
-    return {"score": digest[0] / 255.0, "pid": os.getpid(), "python": sys.version.split()[0]}
+    score = digest[0] / 255.0
+    if cell.output is not None:
+        (Path(cell.output) / "score.json").write_text(json.dumps({"score": score}))
+    inputs = [json.loads((Path(f) / "score.json").read_text())["score"] for f in cell.inputs]
+    out = {"score": score, "pid": os.getpid(), "python": sys.version.split()[0]}
+    return {**out, "inputs": inputs} if cell.after else out
 
 
 register_kind(
@@ -49,5 +60,6 @@ register_kind(
         metric="score",
         check=_check_noop,
         run=_run_noop,
+        after="its inputs are their scores",
     )
 )
