@@ -114,8 +114,12 @@ def other(team: str) -> str:
     return "computer" if team == "human" else "human"
 
 
-def _check(args: TeamsArgs) -> PursuitConfig:
-    """Every mistake in ``args`` as one clear error, before anything is written."""
+def check(args: TeamsArgs, *, demos_later: bool = False) -> PursuitConfig:
+    """Every mistake in ``args`` as one clear error, before anything is written; the game.
+
+    ``demos_later``: the demonstrations named are recorded before the run starts (a bench
+    cell's), so only whether they are given is checked.
+    """
     if args.rounds < 1 or args.steps < 1 or args.eval_games < 1:
         raise UserError("--rounds, --steps and --eval-games must be at least 1")
     for name, value, allowed in (
@@ -145,7 +149,7 @@ def _check(args: TeamsArgs) -> PursuitConfig:
                     f"--{team}-learner {learner}: an imitation learner needs --{team}-demos, "
                     f"recorded games of the pursuit game (apprentice play, demos collect)"
                 )
-            if not Path(demos).exists():
+            if not demos_later and not Path(demos).exists():
                 raise UserError(f"--{team}-demos {demos}: no such dataset")
         team_player(config, team, args.of(team, "start"))  # a bad name fails before training
         if args.of(team, "players") == "shared" and not rl:
@@ -256,7 +260,8 @@ class _State:
         return out
 
 
-def _label(player: dict[str, Any], team: str) -> str:
+def player_label(player: dict[str, Any], team: str) -> str:
+    """A player's name in the matrix: its own before training, ``H3`` for round 3's human."""
     return player["name"] if player["round"] == 0 else f"{team[0].upper()}{player['round']}"
 
 
@@ -271,7 +276,7 @@ def _evaluate(state: _State, config: PursuitConfig, args: TeamsArgs, progress: b
                 state.won[key] = float(won.mean())
     if not args.exact or not exact_possible(config):
         return
-    starts = _starts(config, args.eval_games)
+    starts = eval_starts(config, args.eval_games)
     for j, c in enumerate(computers):
         if str(j) not in state.exact:
             br = best_response(config, c["path"], progress=progress)
@@ -283,9 +288,10 @@ def exact_possible(config: PursuitConfig) -> bool:
     return unsolvable(config) is None
 
 
-def _starts(config: PursuitConfig, games: int) -> np.ndarray:
+def eval_starts(config: PursuitConfig, games: int, seed: int = EVAL_SEED) -> np.ndarray:
+    """The first observations of ``games`` new games (game ``i`` reset with ``seed + i``)."""
     env = PursuitVectorEnv(games, config.replace(team="human", decentralised=False))
-    obs, _ = env.reset(seed=EVAL_SEED)
+    obs, _ = env.reset(seed=seed)
     return obs
 
 
@@ -293,8 +299,8 @@ def _write_matrix(state: _State, folder: Path) -> None:
     from apprentice.eval.plots import win_matrix
 
     won = state.matrix()
-    rows = [_label(p, "human") for p in state.players["human"]]
-    cols = [_label(p, "computer") for p in state.players["computer"]]
+    rows = [player_label(p, "human") for p in state.players["human"]]
+    cols = [player_label(p, "computer") for p in state.players["computer"]]
     win_matrix(
         won,
         rows,
@@ -435,7 +441,7 @@ def train_teams(
         if reason is not None:  # a run started before --exact was checked: resume it without
             warnings.warn(Note(f"--exact is dropped for this run: {reason}"), stacklevel=2)
             args = dataclasses.replace(args, exact=False)
-    config = _check(args)
+    config = check(args)
     if not resume:
         folder.check_new(overwrite=overwrite)
     folder.start(dataclasses.asdict(args), resume=resume)
@@ -482,4 +488,14 @@ def summary(data: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
-__all__ = ["TeamsArgs", "exact_possible", "other", "summary", "team_demos", "train_teams"]
+__all__ = [
+    "TeamsArgs",
+    "check",
+    "eval_starts",
+    "exact_possible",
+    "other",
+    "player_label",
+    "summary",
+    "team_demos",
+    "train_teams",
+]

@@ -10,13 +10,14 @@ least the kind's ``metric``. One module per kind, each registering itself:
 - :mod:`~apprentice.bench.kinds.imitation`: an imitation or reward learner, as ``apprentice train``;
 - :mod:`~apprentice.bench.kinds.expert`: an RL expert, as ``apprentice expert train``;
 - :mod:`~apprentice.bench.kinds.evd`: maximum-entropy IRL on a tabular world (EVD);
+- :mod:`~apprentice.bench.kinds.teams`: a team of the pursuit game, as ``apprentice train teams``;
 - :mod:`~apprentice.bench.kinds.noop`: the executor's own cost.
 
 What they share (scoring by a metric of :mod:`apprentice.eval.metrics`, learning curves, peer
 scripts) is :mod:`~apprentice.bench.kinds.common`.
 """
 
-from apprentice.bench.kinds import evd, expert, imitation, noop
+from apprentice.bench.kinds import evd, expert, imitation, noop, teams
 from apprentice.bench.kinds.common import (
     EVAL_SEED,
     PEER_PYTHON,
@@ -43,4 +44,5 @@ __all__ = [
     "noop",
     "played",
     "register_kind",
+    "teams",
 ]
