@@ -72,3 +72,31 @@ def test_the_preset_written_loads_as_a_preset(tmp_path: Path) -> None:
     assert loaded.measured["command"] == "apprentice tune ppo CartPole-v1 --samples 4"
     assert "the settings before: 55,000 mean" in text
     assert any("25,000 mean" in line for line in result.lines())
+
+
+def test_one_tuning_run_is_scored_at_every_quarter_by_a_named_figure() -> None:
+    args = tune.TuneArgs(
+        algo="ppo",
+        env="apprentice/PursuitEvasion-v0",
+        samples=0,  # no search: the current settings alone
+        steps=2048,
+        every=512,
+        eval_episodes=20,
+        headline="success_rate",
+        target=1.0,
+        sets=("n_envs=8", "n_steps=32", "batch_size=64", "hidden_sizes=16", "n_epochs=1"),
+    )
+    plan, preset = tune.plan_for(args)
+    assert plan.base == preset.settings and plan.sets == args.sets
+    run = tune.train_trial(plan, {}, seed=0)
+    assert [m[0] for m in run["marks"]] == [512, 1024, 1536, 2048]
+    assert all(0.0 <= m[2] <= 1.0 for m in run["marks"])  # shares of games won, not returns
+    assert run["marks"][-1][1] <= run["train_s"] and run["reached"] is None
+    assert tune._command(args).endswith(
+        "--headline success_rate --set n_envs=8 --set "
+        "n_steps=32 --set batch_size=64 --set hidden_sizes=16 "
+        "--set n_epochs=1"
+    )
+    tune.plan_for(tune.TuneArgs(algo="a2c", env="CartPole-v1", samples=0))  # needs no space
+    with pytest.raises(UserError, match="--samples must be at least 0"):
+        tune.plan_for(tune.TuneArgs(algo="ppo", env="CartPole-v1", samples=-1))

@@ -10,11 +10,21 @@ reaches ``target`` (default: the task's own "solved" threshold, Gymnasium's
 a trial that never did, the budget plus its shortfall, so that trials that reach the target
 sooner rank higher and those that miss rank by how close they came.
 
-The task's current settings run first, alone and never stopped early (the baseline); at the end
-the best trial's settings and the baseline are each trained again on ``confirm`` more seeds, so
-the preset written says what the settings do, not what one lucky seed did. ``preset.toml`` is in
-the format of ``rl/hyperparams/ALGO.toml`` (paste it there to make it the task's preset), with
-the command that found it and both figures; ``trials.jsonl`` holds every trial.
+The task's current settings (with ``sets``, ``--set FIELD=VALUE``, on top) run first, alone and
+never stopped early by ASHA (the baseline); at the end the best trial's settings and the baseline
+are each trained again on ``confirm`` more seeds, so the preset written says what the settings do,
+not what one lucky seed did. ``preset.toml`` is in the format of ``rl/hyperparams/ALGO.toml``
+(paste it there to make it the task's preset), with the command that found it and both figures;
+``trials.jsonl`` holds every trial, and ``runs.jsonl`` every run of the baseline and of the best
+settings with its score at each evaluation (``marks``: env steps, training seconds, score).
+
+A score is the ``returns`` metric's mean return unless ``headline`` names another of its figures
+(``success_rate``: the pursuit game's share of games won). With ``samples = 0`` nothing is
+searched: the current settings alone train on ``1 + confirm`` seeds, scored every ``every`` env
+steps: one tuning run, as the pursuit game's preset was found::
+
+    apprentice tune ppo apprentice/PursuitEvasion-v0 --samples 0 --confirm 0 --steps 18000000 \
+        --every 4500000 --eval-episodes 1000 --headline success_rate --target 1
 """
 
 from __future__ import annotations
@@ -54,6 +64,11 @@ class TuneArgs:
     eval_episodes: int = 10
     confirm: int = 2
     """Seeds beyond the search's on which the best and the baseline are trained again."""
+    sets: tuple[str, ...] = ()
+    """``FIELD=VALUE`` settings on top of the task's current ones: the baseline's, and every
+    trial's unless it samples the field."""
+    headline: str = "return"
+    """The ``returns`` metric's figure a trial is scored by (``success_rate``: games won)."""
     seed: int = 0
     address: str | None = None
     workers: int | None = None
@@ -102,6 +117,8 @@ def _items(settings: Mapping[str, Any]) -> tuple[str, ...]:
 def _value(v: Any) -> str:
     if isinstance(v, bool):
         return str(v).lower()
+    if isinstance(v, list | tuple):  # a preset's hidden_sizes = [128, 128]: --set's 128,128
+        return ",".join(_value(x) for x in v)
     if isinstance(v, float):
         return f"{v:.6g}"
     return str(v)
@@ -124,6 +141,9 @@ class Plan:
     eval_episodes: int
     base: Mapping[str, Any]
     """The task's current settings (preset or safe default)."""
+    sets: tuple[str, ...] = ()
+    """``FIELD=VALUE`` items applied after ``base`` (before a trial's own)."""
+    headline: str = "return"
 
 
 def train_trial(
@@ -132,20 +152,22 @@ def train_trial(
     """Train with the plan's settings updated by ``settings`` until the target or the budget.
 
     ``report(metrics)`` is called at every evaluation (Ray Tune's, in a trial); the returned
-    dict holds ``reached`` (env steps to the target, None if never), the best return, the
-    objective and the training seconds (evaluations taken out).
+    dict holds ``reached`` (env steps to the target, None if never), the best score, the
+    objective, the training seconds (evaluations taken out) and ``marks``: ``(env steps,
+    training seconds, score)`` at every evaluation.
     """
     import torch
 
-    from apprentice.bench.kinds import mean_return
+    from apprentice.bench.kinds import measure
     from apprentice.runs.expert import new_learner
 
     torch.set_num_threads(1)
-    chosen = {**plan.base, **settings}
-    overrides = _items(chosen)
+    overrides = (*_items(plan.base), *plan.sets, *_items(settings))
     learner, _ = new_learner(plan.env, plan.algo, "auto", overrides, seed)
     learner.config = dataclasses.replace(learner.config, threads=1)
     state: dict[str, Any] = {"last": 0, "best": -math.inf, "reached": None, "eval_s": 0.0}
+    marks: list[tuple[int, float, float]] = []
+    refs = {"headline": plan.headline, "eval_episodes": plan.eval_episodes}
     start = time.perf_counter()
 
     def objective() -> float:
@@ -160,7 +182,8 @@ def train_trial(
             return None
         t = time.perf_counter()
         state["last"] = lrn.env_steps
-        ret = mean_return(lrn.policy, plan.env, plan.eval_episodes)
+        ret = measure(lrn.policy, plan.env, refs)["headline"]
+        marks.append((lrn.env_steps, t - start - state["eval_s"], ret))
         state["best"] = max(state["best"], ret)
         if state["reached"] is None and ret >= plan.target:
             state["reached"] = lrn.env_steps
@@ -185,6 +208,7 @@ def train_trial(
         "objective": objective(),
         "env_steps": learner.env_steps,
         "train_s": time.perf_counter() - start - state["eval_s"],
+        "marks": marks,
     }
 
 
@@ -208,8 +232,21 @@ class TuneResult:
             shown = ", ".join("never" if s is None else f"{s:,}" for s in got)
             return f"{_mean_steps(runs)} (seeds: {shown})"
 
+        if not self.trials:
+            marks = [
+                f"  run {i + 1}: "
+                + ", ".join(f"{m[2]:.3f} at {m[0]:,} ({m[1]:.0f} s)" for m in r["marks"])
+                for i, r in enumerate(self.baseline)
+            ]
+            return [
+                f"no search: the current settings on {len(self.baseline)} seeds in "
+                f"{self.wall_s:.0f} s; env steps to {self.target:g}: {steps(self.baseline)}",
+                "score (env steps, training seconds) at each evaluation:",
+                *marks,
+                f"every run: {self.folder / 'runs.jsonl'}",
+            ]
         return [
-            f"{self.trials} trials in {self.wall_s:.0f} s; env steps to a mean return of "
+            f"{self.trials} trials in {self.wall_s:.0f} s; env steps to a score of "
             f"{self.target:g}:",
             f"  current settings: {steps(self.baseline)}",
             f"  best found:       {steps(self.best_runs)}",
@@ -231,16 +268,16 @@ def plan_for(args: TuneArgs) -> tuple[Plan, Any]:
     from apprentice.config import build_config
     from apprentice.runs.expert import choose_preset
 
-    if args.samples < 1:
-        raise UserError("--samples must be at least 1")
+    if args.samples < 0:
+        raise UserError("--samples must be at least 0 (0: no search, the current settings alone)")
     cls = registry.learner(args.algo).config_class
-    space = search_space(args.algo)
+    space = search_space(args.algo) if args.samples else {}
     fields = {f.name for f in dataclasses.fields(cls)}
     bad = sorted(set(space) - fields)
     if bad:
         raise UserError(f"search/{args.algo}.toml: {cls.__name__} has no field {bad[0]!r}")
     preset = choose_preset(args.env, args.algo, "auto")
-    build_config(cls, preset.overrides())  # the preset's settings are valid
+    build_config(cls, [*preset.overrides(), *args.sets])  # the settings are valid
     budget = args.steps or preset.steps
     if budget < 1:
         raise UserError("--steps must be at least 1")
@@ -265,12 +302,17 @@ def plan_for(args: TuneArgs) -> tuple[Plan, Any]:
         target=float(target),
         eval_episodes=args.eval_episodes,
         base=dict(preset.settings),
+        sets=tuple(args.sets),
+        headline=args.headline,
     )
     return plan, preset
 
 
 def run_tune(args: TuneArgs, out: str | Path) -> TuneResult:
-    """Search, confirm, write ``preset.toml`` and ``trials.jsonl`` into ``out``."""
+    """Search, confirm, write ``preset.toml``, ``trials.jsonl`` and ``runs.jsonl`` into ``out``.
+
+    With ``args.samples == 0``, only the baseline runs, and only ``runs.jsonl`` is written.
+    """
     plan, preset = plan_for(args)
     folder = Path(out)
     if folder.exists() and any(folder.iterdir()):
@@ -281,76 +323,27 @@ def run_tune(args: TuneArgs, out: str | Path) -> TuneResult:
         os.environ.setdefault(LOOPBACK, "0")
     try:
         import ray
-        from ray import tune
-        from ray.tune.schedulers import ASHAScheduler
-        from ray.tune.search.optuna import OptunaSearch
     except ImportError:
         raise UserError("apprentice tune runs on Ray Tune: pip install 'apprentice[ray]'") from None
-    import optuna
-
-    optuna.logging.set_verbosity(optuna.logging.WARNING)  # the study's lines are Tune's to show
-    space = search_space(args.algo)
     start = time.perf_counter()
-    os.environ.setdefault("RAY_AIR_NEW_OUTPUT", "0")
-    os.environ["TUNE_DISABLE_AUTO_CALLBACK_LOGGERS"] = "1"
     start_ray(ray, args.address, args.workers, {"OMP_NUM_THREADS": "1", "APPRENTICE_QUIET": "1"})
     folder.mkdir(parents=True, exist_ok=True)
     try:
         seeds = [args.seed + 1 + i for i in range(args.confirm)]
         trial = ray.remote(train_trial).options(num_cpus=1)
         baseline = ray.get([trial.remote(plan, {}, s) for s in (args.seed, *seeds)])
-
-        def trainable(config: dict[str, Any]) -> None:
-            train_trial(plan, {k: _plain(v) for k, v in config.items()}, args.seed, tune.report)
-
-        current = {k: plan.base[k] for k in space if k in plan.base}
-        searcher = OptunaSearch(
-            metric="objective",
-            mode="max",
-            seed=args.seed,
-            points_to_evaluate=[current] if len(current) == len(space) else None,
-        )
-        scheduler = ASHAScheduler(
-            time_attr="env_steps",
-            metric="objective",
-            mode="max",
-            max_t=plan.budget,
-            grace_period=max(plan.every, plan.budget // 8),
-            reduction_factor=3,
-        )
-        tuner = tune.Tuner(
-            tune.with_resources(trainable, {"cpu": 1}),
-            param_space=_optuna_space(space),
-            tune_config=tune.TuneConfig(
-                search_alg=searcher, scheduler=scheduler, num_samples=args.samples
-            ),
-            run_config=tune.RunConfig(
-                name="search",
-                storage_path=str((folder / "ray").resolve()),
-                verbose=0,
-            ),
-        )
-        grid = tuner.fit()
         rows: list[dict[str, Any]] = []
-        for res in (grid[i] for i in range(len(grid))):
-            metrics = res.metrics or {}
-            rows.append(
-                {
-                    "settings": {k: _plain(v) for k, v in (res.config or {}).items()},
-                    "objective": metrics.get("objective"),
-                    "return": metrics.get("return"),
-                    "env_steps": metrics.get("env_steps"),
-                    "reached": bool(metrics.get("reached")),
-                    "error": None if res.error is None else str(res.error).splitlines()[-1],
-                }
-            )
-        ranked = [r for r in rows if r["objective"] is not None]
-        if not ranked:
-            raise UserError(f"every trial failed; see {folder / 'ray'}")
-        best = max(ranked, key=lambda r: float(r["objective"]))
-        again = ray.get([trial.remote(plan, best["settings"], s) for s in seeds])
-        found = {"reached": -int(best["objective"]) if best["reached"] else None}
-        best_runs = [found, *again]
+        best: dict[str, Any] = {"settings": {}}
+        best_runs: list[dict[str, Any]] = []
+        if args.samples:
+            rows = _search(args, plan, folder)
+            ranked = [r for r in rows if r["objective"] is not None]
+            if not ranked:
+                raise UserError(f"every trial failed; see {folder / 'ray'}")
+            best = max(ranked, key=lambda r: float(r["objective"]))
+            again = ray.get([trial.remote(plan, best["settings"], s) for s in seeds])
+            found = {"reached": -int(best["objective"]) if best["reached"] else None}
+            best_runs = [found, *again]
     finally:
         ray.shutdown()
     result = TuneResult(
@@ -362,11 +355,76 @@ def run_tune(args: TuneArgs, out: str | Path) -> TuneResult:
         trials=len(rows),
         wall_s=time.perf_counter() - start,
     )
-    with (folder / "trials.jsonl").open("w") as f:
-        for row in rows:
-            f.write(json.dumps(row, sort_keys=True) + "\n")
-    _write_preset(folder / "preset.toml", args, plan, preset, result)
+    current = [("current", s, r) for s, r in zip((args.seed, *seeds), baseline, strict=True)]
+    confirmed = [("best", s, r) for s, r in zip(seeds, best_runs[1:], strict=False)]
+    with (folder / "runs.jsonl").open("w") as f:
+        for which, seed, run in (*current, *confirmed):
+            f.write(json.dumps({"settings": which, "seed": seed, **run}, sort_keys=True) + "\n")
+    if args.samples:
+        with (folder / "trials.jsonl").open("w") as f:
+            for row in rows:
+                f.write(json.dumps(row, sort_keys=True) + "\n")
+        _write_preset(folder / "preset.toml", args, plan, preset, result)
     return result
+
+
+def _search(args: TuneArgs, plan: Plan, folder: Path) -> list[dict[str, Any]]:
+    """The search on Ray Tune (Optuna's TPE sampler, ASHA): one row per trial."""
+    import optuna
+    from ray import tune
+    from ray.tune.schedulers import ASHAScheduler
+    from ray.tune.search.optuna import OptunaSearch
+
+    optuna.logging.set_verbosity(optuna.logging.WARNING)  # the study's lines are Tune's to show
+    space = search_space(args.algo)
+    os.environ.setdefault("RAY_AIR_NEW_OUTPUT", "0")
+    os.environ["TUNE_DISABLE_AUTO_CALLBACK_LOGGERS"] = "1"
+
+    def trainable(config: dict[str, Any]) -> None:
+        train_trial(plan, {k: _plain(v) for k, v in config.items()}, args.seed, tune.report)
+
+    current = {k: plan.base[k] for k in space if k in plan.base}
+    searcher = OptunaSearch(
+        metric="objective",
+        mode="max",
+        seed=args.seed,
+        points_to_evaluate=[current] if len(current) == len(space) else None,
+    )
+    scheduler = ASHAScheduler(
+        time_attr="env_steps",
+        metric="objective",
+        mode="max",
+        max_t=plan.budget,
+        grace_period=max(plan.every, plan.budget // 8),
+        reduction_factor=3,
+    )
+    tuner = tune.Tuner(
+        tune.with_resources(trainable, {"cpu": 1}),
+        param_space=_optuna_space(space),
+        tune_config=tune.TuneConfig(
+            search_alg=searcher, scheduler=scheduler, num_samples=args.samples
+        ),
+        run_config=tune.RunConfig(
+            name="search",
+            storage_path=str((folder / "ray").resolve()),
+            verbose=0,
+        ),
+    )
+    grid = tuner.fit()
+    rows: list[dict[str, Any]] = []
+    for res in (grid[i] for i in range(len(grid))):
+        metrics = res.metrics or {}
+        rows.append(
+            {
+                "settings": {k: _plain(v) for k, v in (res.config or {}).items()},
+                "objective": metrics.get("objective"),
+                "return": metrics.get("return"),
+                "env_steps": metrics.get("env_steps"),
+                "reached": bool(metrics.get("reached")),
+                "error": None if res.error is None else str(res.error).splitlines()[-1],
+            }
+        )
+    return rows
 
 
 def _command(args: TuneArgs) -> str:
@@ -377,18 +435,29 @@ def _command(args: TuneArgs) -> str:
         parts.append(f"--target {args.target:g}")
     if args.seed:
         parts.append(f"--seed {args.seed}")
+    if args.headline != "return":
+        parts.append(f"--headline {args.headline}")
+    parts += [f"--set {item}" for item in args.sets]
     return " ".join(parts)
 
 
+_SCORE = {"return": "mean return", "success_rate": "success rate"}
+
+
 def _write_preset(path: Path, args: TuneArgs, plan: Plan, preset: Any, result: TuneResult) -> None:
-    settings = {**plan.base, **result.best}
+    from apprentice import registry
+    from apprentice.config import parse_overrides
+
+    given = parse_overrides(registry.learner(args.algo).config_class, list(args.sets))
+    settings = {**plan.base, **given, **result.best}
     env = json.dumps(args.env)
     when = datetime.now(UTC).date().isoformat()
     reached = [r["reached"] for r in result.best_runs]
     base = [r["reached"] for r in result.baseline]
     lines = [
         f"# {_command(args)} ({when}): Ray Tune, Optuna's TPE sampler, ASHA early stopping.",
-        f"# Env steps to a mean return of {plan.target:g} ({plan.eval_episodes} episodes, seeds "
+        f"# Env steps to a {_SCORE.get(plan.headline, plan.headline)} of {plan.target:g} "
+        f"({plan.eval_episodes} episodes, seeds "
         f"{EVAL_SEED}+i), over {len(reached)} seeds:",
         f"#   these settings: {_mean_steps(result.best_runs)} ({reached})",
         f"#   the settings before: {_mean_steps(result.baseline)} ({base})",

@@ -188,14 +188,36 @@ def list_cmd() -> None:
 def tune(
     algo: Annotated[str, typer.Argument(help="An RL learner (ppo, dqn, sac, ...).")],
     env: Annotated[str, typer.Argument(help="Gymnasium environment id, e.g. CartPole-v1.")],
-    samples: Annotated[int, typer.Option(help="Settings to try.")] = 16,
+    samples: Annotated[
+        int, typer.Option(help="Settings to try (0: no search, the current settings alone).")
+    ] = 16,
     steps: Annotated[
         int | None, typer.Option(help="Env steps per trial at most (default: the preset's budget).")
     ] = None,
     target: Annotated[
         float | None,
-        typer.Option(help="The return to reach (default: the preset's reference score)."),
+        typer.Option(help="The score to reach (default: the preset's reference score)."),
     ] = None,
+    every: Annotated[
+        int | None,
+        typer.Option(help="Env steps between scores (default: a twentieth of the budget)."),
+    ] = None,
+    eval_episodes: Annotated[int, typer.Option(min=1, help="Episodes of each score.")] = 10,
+    headline: Annotated[
+        str,
+        typer.Option(
+            help="The figure of the returns metric scored: return, or success_rate (games won)."
+        ),
+    ] = "return",
+    set_: Annotated[
+        list[str] | None,
+        typer.Option(
+            "--set", help="FIELD=VALUE on top of the task's current settings (repeatable)."
+        ),
+    ] = None,
+    confirm: Annotated[
+        int, typer.Option(min=0, help="More seeds the best and the current settings train on.")
+    ] = 2,
     out: Annotated[
         Path | None,
         typer.Option(help="Folder for trials.jsonl and preset.toml (default tune/ALGO-ENV)."),
@@ -207,7 +229,8 @@ def tune(
     """Search ALGO's settings on ENV for the fewest env steps to TARGET; write them as a preset.
 
     Ray Tune, Optuna's sampler, ASHA early stopping; the preset names the command and the score
-    that produced it.
+    that produced it. With --samples 0, one tuning run of the current settings (and --set),
+    scored every --every env steps.
     """
     from apprentice.bench.tune import TuneArgs, run_tune
 
@@ -218,6 +241,11 @@ def tune(
             samples=samples,
             steps=steps,
             target=target,
+            every=every,
+            eval_episodes=eval_episodes,
+            headline=headline,
+            sets=tuple(set_ or ()),
+            confirm=confirm,
             seed=seed,
             address=address,
             workers=workers,
