@@ -14,7 +14,7 @@ score is the mean over 20 deterministic episodes after training.
 Reference scores are rl-zoo's published ones: ``benchmark.md`` in DLR-RM/rl-baselines3-zoo
 (commit 0088472b8cb6, one run per row, on the env ids of its time: LunarLander-v2, MuJoCo -v3).
 The pursuit game's is 62% of 1,000 new games won (90% of the exact optimum, 68.8%), scored as
-``benchmarks/pursuit.py`` scores it; the sensor car's is its scripted expert's return (1,000
+the ``pursuit`` suite scores it (``apprentice bench run pursuit --out DIR``); the sensor car's is its scripted expert's return (1,000
 steps without a crash). Neither has an rl-zoo entry, so they run apprentice alone.
 
 Env steps/s is training steps over training time. The simulator's limit is the cores times one
@@ -37,7 +37,6 @@ import argparse
 import json
 import math
 import platform
-import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -204,12 +203,11 @@ class Clock:
 
 def score_policy(env_id: str, act: Any, episodes: int, seed: int) -> float:
     """Mean return over ``episodes`` deterministic episodes (pursuit: share of 1,000 games won)."""
-    if env_id == PURSUIT:
-        sys.path.insert(0, str(Path(__file__).parent))
+    if env_id == PURSUIT:  # the pursuit suites' figure: game i reset with seed 1,000,000 + i
         from apprentice.envs.pursuit import PursuitConfig
-        from pursuit import win_rate
+        from apprentice.envs.pursuit.envs import play_games
 
-        return win_rate(act, PursuitConfig())
+        return float(play_games(PursuitConfig(), act, "chase", 1000).mean())
 
     class Actor:
         def __init__(self) -> None:
