@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import shutil
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -31,21 +32,15 @@ fail = true
 """
 
 
-def write(tmp_path: Path, text: str) -> Path:
-    path = tmp_path / "suite.toml"
-    path.write_text(text)
-    return path
-
-
-def test_a_cell_names_what_it_runs_after_and_its_key_depends_on_it(tmp_path: Path) -> None:
-    suite = load_suite(write(tmp_path, SUITE))
+def test_a_cell_names_what_it_runs_after_and_its_key_depends_on_it(suite_file: Any) -> None:
+    suite = load_suite(suite_file(SUITE))
     cells = {c.label: c for c in suite.cells()}
     second, third = cells["second seed=1"], cells["third seed=1"]
     assert [d.label for d in second.after] == ["first seed=1"]
     assert [d.label for d in third.after] == ["second seed=1", "first seed=0"]
     assert third.after[0].after == (cells["first seed=1"],)  # dependencies carry their own
     assert not cells["first seed=0"].after
-    plain = load_suite(write(tmp_path, SUITE.replace('second = "first"\n', "")))
+    plain = load_suite(suite_file(SUITE.replace('second = "first"\n', "")))
     alone = next(c for c in plain.cells() if c.label == "second seed=1")
     assert alone.key != second.key  # the dependency is part of what identifies the result
     assert next(c for c in plain.cells() if c.label == "first seed=1").key == (
@@ -71,15 +66,15 @@ def test_a_cell_names_what_it_runs_after_and_its_key_depends_on_it(tmp_path: Pat
     ],
 )
 def test_a_cycle_or_an_unknown_dependency_is_refused_in_one_line(
-    tmp_path: Path, after: str, message: str
+    suite_file: Any, after: str, message: str
 ) -> None:
     text = SUITE.replace("[after]\n", f"[after]\n{after}\n")
     with pytest.raises(UserError, match=message) as caught:
-        load_suite(write(tmp_path, text))
+        load_suite(suite_file(text))
     assert "\n" not in str(caught.value)
 
 
-def test_a_kind_that_reads_no_output_refuses_after(tmp_path: Path) -> None:
+def test_a_kind_that_reads_no_output_refuses_after(suite_file: Any) -> None:
     text = """
 name = "x"
 title = "x"
@@ -94,13 +89,13 @@ seed = [0]
 dqn = "ppo"
 """
     with pytest.raises(UserError, match=r"suite.toml: \[after\]: expert cells read no other"):
-        load_suite(write(tmp_path, text))
+        load_suite(suite_file(text))
 
 
 def test_dependencies_run_first_a_rerun_reuses_them_and_a_failed_one_fails_its_dependents(
-    tmp_path: Path,
+    tmp_path: Path, suite_file: Any
 ) -> None:
-    suite = load_suite(write(tmp_path, SUITE))
+    suite = load_suite(suite_file(SUITE))
     store = Store(tmp_path / "out")
     first = run_suite(
         suite,

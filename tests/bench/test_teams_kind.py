@@ -4,6 +4,7 @@ its figures consistent with one another; a bad row is refused in one line."""
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -92,14 +93,8 @@ eval_episodes = 40
 """
 
 
-def write(tmp_path: Path, text: str) -> Path:
-    path = tmp_path / "suite.toml"
-    path.write_text(text)
-    return path
-
-
-def test_every_row_type_runs_and_its_figures_agree(tmp_path: Path) -> None:
-    suite = load_suite(write(tmp_path, SUITE))
+def test_every_row_type_runs_and_its_figures_agree(tmp_path: Path, suite_file: Any) -> None:
+    suite = load_suite(suite_file(SUITE))
     store = Store(tmp_path / "out")
     outcome = run_suite(suite, suite.cells(), store, workers=2, progress=False)
     assert (outcome.ran, outcome.failed) == (11, 0), [r.get("error") for r in store.records()]
@@ -161,7 +156,9 @@ def test_every_row_type_runs_and_its_figures_agree(tmp_path: Path) -> None:
         ("game = { colour = 1 }", r"\[settings.bad\] game: .*colour"),
     ],
 )
-def test_a_bad_row_is_refused_in_one_line(tmp_path: Path, row: str, message: str) -> None:
+def test_a_bad_row_is_refused_in_one_line(
+    tmp_path: Path, suite_file: Any, row: str, message: str
+) -> None:
     text = f"""
 name = "x"
 title = "x"
@@ -175,6 +172,6 @@ seed = [0]
 {row}
 """
     with pytest.raises(UserError, match=message) as caught:
-        load_suite(write(tmp_path, text))
+        load_suite(suite_file(text))
     assert str(caught.value).startswith(f"{tmp_path / 'suite.toml'}: ")
     assert "\n" not in str(caught.value)
