@@ -168,12 +168,16 @@ class Algorithm:
     dynamics, the demonstrations lack features, ...), raised before anything is written."""
     needs_expert: bool = False
     """It asks an expert to label the states its learner visits (DAgger's rounds)."""
-    learner: Callable[[Any, int, Any, Any], Learner] | None = None
+    learner: Callable[[Any, int, Any, Any], Learner | None] | None = None
     """``learner(config, seed, observation_space, action_space)``: the RL learner it drives, which the run
-    builds (so that ``--set learner.FIELD=V`` can change it) and hands over in ``task.learner``;
-    None: it drives none."""
+    builds (so that ``--set learner.FIELD=V`` can change it) and hands over in ``task.learner``,
+    or None where it drives none on a task of these spaces (apprenticeship learning plans a grid
+    world exactly; ``learner.*`` settings are then refused); None: it drives none."""
     learner_steps: int | None = None
-    """Default env steps of that learner (``--steps``)."""
+    """Default env steps of that learner (``--steps``); None with a ``learner``: the algorithm
+    trains fresh learners of its config for env steps its own config sets (apprenticeship
+    learning's ``rl_steps`` per RL step), so its runs take no ``--steps``, ``--time`` or
+    ``--target``."""
     resumable: bool = False
     """It saves rounds into ``task.folder`` and continues them (``--resume``)."""
     on_policy: bool = False
@@ -207,7 +211,7 @@ def register(
     summary: str,
     check: Callable[[Any, str, Dataset], None] | None = None,
     needs_expert: bool = False,
-    learner: Callable[[Any, int, Any, Any], Learner] | None = None,
+    learner: Callable[[Any, int, Any, Any], Learner | None] | None = None,
     learner_steps: int | None = None,
     resumable: bool = False,
     on_policy: bool = False,
@@ -226,8 +230,8 @@ def register(
     kind = getattr(config, "kind", None)
     if kind not in get_args(Kind):
         raise TypeError(f"{config.__name__}.kind must be one of {get_args(Kind)}, got {kind!r}")
-    if (learner is None) != (learner_steps is None):
-        raise TypeError(f"{name}: give both learner and learner_steps, or neither")
+    if learner is None and learner_steps is not None:
+        raise TypeError(f"{name}: learner_steps are the env steps of a learner; give learner")
     entry = Algorithm(
         config=config,
         make=make,

@@ -333,29 +333,39 @@ title = "Apprenticeship learning on the sensor car, one RL step"
 kind = "irl"
 
 [grid]
-task = ["apprentice/SensorCar-v0"]
+task = ["car"]
 learner = ["max-margin"]
 demos = [1]
 seed = [0]
 
 [settings.max-margin]
 algo = "apprenticeship"
-set = ["method=max-margin", "discount=0.99", "max_iterations=1", "rl_steps=1024", "mc_episodes=1"]
+set = ["method=max-margin", "discount=0.99", "max_iterations=1", "rl_steps=1024", "mc_episodes=1", "learner.n_envs=4", "learner.batch_size=64"]
 
 [references]
 expert = "scripted:sensor-car"
 normalize = true
 eval_episodes = 2
 
+[references.worlds.car]  # 200 steps an episode (1,000 in the suite)
+env = "apprentice/SensorCar-v0"
+max_episode_steps = 200
+
 [references.conditions.jittered]
 random_start = true
 """
 
 
-def test_an_apprenticeship_cell_keeps_its_margins_and_the_true_return(tmp_path: Path) -> None:
+def test_an_apprenticeship_cell_keeps_its_margins_and_the_true_return(
+    tmp_path: Path, apprenticeship_envs: list[dict[str, Any]]
+) -> None:
     result, shared = _first_cell(tmp_path, CAR)
 
-    assert shared["demos"].trajectories[0].truncated  # scripted:sensor-car does not crash
+    demo = shared["demos"].trajectories[0]
+    assert demo.truncated and len(demo) == 200  # scripted:sensor-car does not crash
+    # the world's settings make every env the training makes; learner.* set the RL step's
+    assert apprenticeship_envs and all(kw["max_episode_steps"] == 200 for kw in apprenticeship_envs)
+    assert (result["learner"]["n_envs"], result["learner"]["batch_size"]) == (4, 64)
     assert result["score"] == pytest.approx(
         (result["return"] - result["random"]) / (result["expert"] - result["random"])
     )
@@ -365,6 +375,14 @@ def test_an_apprenticeship_cell_keeps_its_margins_and_the_true_return(tmp_path: 
     assert 0.0 <= result["terminated_rate"] <= 1.0
     assert 0.0 <= result["jittered_terminated_rate"] <= 1.0 and "jittered_return" in result
     assert "headline" not in result and "jittered_headline" not in result
+
+
+def test_an_irl_suite_refuses_a_bad_learner_field_in_one_line(tmp_path: Path) -> None:
+    path = tmp_path / "suite.toml"
+    path.write_text(CAR.replace("learner.n_envs=4", "learner.n_env=4"))
+    with pytest.raises(UserError, match="PPOConfig has no field 'n_env'") as caught:
+        load_suite(path)
+    assert str(caught.value).startswith(str(path)) and "\n" not in str(caught.value)
 
 
 @pytest.mark.parametrize(

@@ -328,6 +328,14 @@ def test_bad_input_is_refused():
             ApprenticeshipConfig(discount=0.9),
             learner=lambda seed: DQN(DQNConfig(gamma=0.99), seed=seed),
         )
+    # a setting that cannot be honoured is refused before any work, in one line
+    with gym.make(car) as env, pytest.raises(UserError, match="give the id") as caught:
+        apprenticeship(env, np.zeros(8), env_kwargs={"max_episode_steps": 3})
+    assert "\n" not in str(caught.value)
+    with pytest.raises(UserError, match="known dynamics, so every RL step is exact"):
+        apprenticeship(mdp, np.zeros(25), learner=PPOConfig(n_envs=2))
+    with pytest.raises(UserError, match="GridWorldConfig: unknown field"):
+        apprenticeship("apprentice/GridWorld-v0", np.zeros(25), env_kwargs={"sise": 3})
 
 
 @pytest.mark.parametrize(
@@ -348,6 +356,25 @@ def test_config_errors_name_the_field(fields, match):
 
 
 # -- the Monte Carlo path on SensorCar --------------------------------------------------------
+
+
+def test_the_worlds_settings_make_every_env_of_a_sampled_run(apprenticeship_envs):
+    """``env_kwargs`` reach the RL steps' envs and the rollouts': a car world of 3 steps."""
+    car, short = "apprentice/SensorCar-v0", {"max_episode_steps": 3}
+    with gym.make(car, **short) as env:
+        scripted = resolve_expert("scripted:sensor-car", env.observation_space, env.action_space)
+        demos = collect(scripted, env, n_episodes=2, seed=0, deterministic=True)
+    learner = PPOConfig(n_envs=2, n_steps=8, batch_size=16, n_epochs=1, gamma=0.99)
+    cfg = ApprenticeshipConfig(max_iterations=2, rl_steps=16, mc_episodes=2)
+    run = apprenticeship(car, demos, cfg, learner=learner, env_kwargs=short, progress=False)
+    # the world read for dynamics, the rollouts' env and the RL steps' vector env
+    made = apprenticeship_envs
+    assert len(made) == 3 and all(kw["max_episode_steps"] == 3 for kw in made)
+    most = sum(0.99**t for t in range(4))  # 4 observations an episode at most, phi in [0, 1]
+    assert run.features.shape == (3, len(FEATURES)) and (run.features <= most + 1e-9).all()
+    assert run.learner == learner  # the RL steps' learners were of the config given
+    whole = apprenticeship(car, demos, cfg, learner=learner, progress=False)
+    assert whole.features[0].max() > most  # the 1,000-step world's random policy drives on
 
 
 def test_sensor_car_monte_carlo_path_end_to_end(tmp_path):

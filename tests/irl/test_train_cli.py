@@ -21,18 +21,24 @@ def workdir(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return tmp_path_factory.mktemp("irl")
 
 
-@pytest.fixture(scope="module")
-def grid_demos(workdir: Path) -> Path:
-    """20 episodes of the default grid world's optimal planner."""
-    folder = workdir / "grid-demos"
+def _collected(workdir: Path, name: str, env: str, expert: str, *options: str) -> Path:
+    """``apprentice demos collect ENV --expert EXPERT OPTIONS`` into ``workdir / name``."""
+    folder = workdir / name
     ok(
         run_cli(
-            *("demos", "collect", GRID, "--expert", "scripted:gridworld"),
-            *("--episodes", "20", "--seed", "0", "--out", folder),
+            *("demos", "collect", env, "--expert", expert, *options, "--out", folder),
             cwd=workdir,
         )
     )
     return folder
+
+
+@pytest.fixture(scope="module")
+def grid_demos(workdir: Path) -> Path:
+    """20 episodes of the default grid world's optimal planner."""
+    return _collected(
+        workdir, "grid-demos", GRID, "scripted:gridworld", "--episodes", "20", "--seed", "0"
+    )
 
 
 def test_maxent_writes_reward_policy_plots_and_evd(workdir: Path, grid_demos: Path) -> None:
@@ -141,6 +147,81 @@ def test_apprenticeship_on_the_grid_matches_the_experts_features(
 
     policy = load_policy(out / "policy")
     assert policy.act(np.arange(25), deterministic=True).shape == (25,)
+
+
+CAR = "apprentice/SensorCar-v0"
+TINY_RL = (
+    *("--set", "rl_steps=32", "--set", "max_iterations=1", "--set", "mc_episodes=1"),
+    *("--eval-episodes", "2"),
+)
+
+
+@pytest.fixture(scope="module")
+def car_demos(workdir: Path) -> Path:
+    """One 20-step episode of the scripted car."""
+    return _collected(
+        workdir,
+        "car-demos",
+        CAR,
+        "scripted:sensor-car",
+        "--episodes",
+        "1",
+        "--env-set",
+        "max_episode_steps=20",
+    )
+
+
+def test_apprenticeship_on_the_car_takes_the_worlds_and_its_learners_settings(
+    workdir: Path, car_demos: Path, apprenticeship_envs: list[dict[str, object]]
+) -> None:
+    out = workdir / "app-car"
+    ok(
+        run_cli(
+            *("train", "apprenticeship", CAR, "--demos", car_demos, "--out", out),
+            *("--env-set", "max_episode_steps=20", *TINY_RL),
+            *("--set", "learner.n_envs=2", "--set", "learner.n_steps=16"),
+            *("--set", "learner.batch_size=32"),
+            cwd=workdir,
+        )
+    )
+    # every env apprenticeship made (the world read, the rollouts', the RL step's) is the one
+    # asked for; the RL step's learner has the nested settings
+    made = apprenticeship_envs
+    assert len(made) == 3 and all(kw["max_episode_steps"] == 20 for kw in made)
+    summary = read_json(out / "train.json")
+    learner = summary["figures"]["learner"]
+    assert learner["algo"] == "ppo" and summary["env_steps"] == 32
+    assert (learner["n_envs"], learner["n_steps"], learner["batch_size"]) == (2, 16, 32)
+
+
+@pytest.mark.parametrize(
+    ("world", "given", "message"),
+    [
+        (CAR, ("--set", "learner.n_env=2"), "PPOConfig has no field 'n_env'"),
+        (CAR, ("--set", "learner.n_envs=0"), "n_envs must be positive"),
+        (CAR, ("--steps", "100"), "No such option: --steps"),
+        (GRID, ("--set", "learner.n_envs=2"), "trains no RL learner on a task observed as"),
+    ],
+)
+def test_apprenticeship_refuses_a_learner_setting_it_cannot_take_in_one_line(
+    workdir: Path,
+    car_demos: Path,
+    grid_demos: Path,
+    world: str,
+    given: tuple[str, ...],
+    message: str,
+) -> None:
+    demos = car_demos if world == CAR else grid_demos
+    out = workdir / "app-bad"
+    line = assert_user_error(
+        run_cli(
+            *("train", "apprenticeship", world, "--demos", demos, "--out", out, *given),
+            *TINY_RL,
+            cwd=workdir,
+        )
+    )
+    assert message in line
+    assert not out.exists()  # refused before the run folder is made
 
 
 def test_neat_irl_writes_values_reward_and_fitness_curve(workdir: Path) -> None:

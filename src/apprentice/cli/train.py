@@ -110,7 +110,7 @@ def _parameters(algorithm: Algorithm) -> list[inspect.Parameter]:
     if algorithm.resumable:
         help_ = "Continue the interrupted run in --out after its last finished round."
         params.append(_option("resume", Annotated[bool, typer.Option(help=help_)], False))
-    if algorithm.learner is not None:
+    if algorithm.learner_steps is not None:
         help_ = (
             f"Env steps of the RL learner in the loop \\[default: {algorithm.learner_steps}]; "
             "set it with --set learner.FIELD=V."

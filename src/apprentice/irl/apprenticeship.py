@@ -67,7 +67,7 @@ from __future__ import annotations
 
 import dataclasses
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any, ClassVar, Protocol, TypeGuard
 
 import gymnasium as gym
@@ -86,7 +86,7 @@ from apprentice.nn.policy import Policy, RandomPolicy
 from apprentice.progress import Progress
 from apprentice.registry import Curve, Example, Kind, Task, Trained, register
 from apprentice.rewards.state import LinearReward, TableReward
-from apprentice.rl.learner import Learner
+from apprentice.rl.learner import Learner, LearnerConfig
 from apprentice.rl.planning import (
     TabularPolicy,
     feature_expectations,
@@ -126,7 +126,8 @@ class ApprenticeshipConfig:
 
     learner: str = "ppo"
     """Without tabular dynamics: the RL learner built when none is given (``ppo``, ``dqn``, ...,
-    with its defaults and ``gamma = discount``)."""
+    with its defaults and ``gamma = discount``); ``apprentice train`` sets its fields with
+    ``--set learner.FIELD=VALUE`` (:func:`rl_learner`)."""
 
     rl_steps: int = 50_000
     """Without tabular dynamics: env steps each RL step trains a fresh learner for."""
@@ -455,6 +456,8 @@ class ApprenticeshipResult:
     """Whether the final margin reached ``epsilon``."""
     stationary_policy: TabularPolicy | None
     """Tabular MDPs: :func:`stationary_mixture`, one policy with the mixture's ``mu``."""
+    learner: LearnerConfig | None
+    """Without tabular dynamics: the config of the RL steps' learners (None: no RL step ran)."""
     train_s: float
     """Wall time of the run."""
 
@@ -501,6 +504,7 @@ def apprenticeship(
     config: ApprenticeshipConfig | None = None,
     *,
     learner: Any = None,
+    env_kwargs: Mapping[str, Any] | None = None,
     seed: int = 0,
     callback: IterationCallback | None = None,
     progress: bool = True,
@@ -517,21 +521,36 @@ def apprenticeship(
         learner: without tabular dynamics, the RL step's learner: a learner config
             (``PPOConfig(...)``, ``DQNConfig(...)``, ...; a fresh learner per RL step) or a
             function ``seed -> Learner`` returning a fresh, untrained one; None: ``config.learner``
-            with its defaults.
+            with its defaults. With tabular dynamics no learner is trained, and giving one is an
+            error.
+        env_kwargs: keyword arguments of the env made from the id ``env`` (``gymnasium.make``'s:
+            the world's settings, ``max_episode_steps``): every env of the run, the tabular MDP
+            read, the RL steps' and the rollouts' envs, is made with them. Only with an env id.
         seed: seeds ``pi_0``, every learner and every rollout: the same seed, the same result.
         callback: called after each RL step (see :class:`Iteration`).
         progress: show a progress bar over the iterations on a terminal.
     """
     cfg = config or ApprenticeshipConfig()
     start_time = time.perf_counter()
-    mdp = env if isinstance(env, TabularMDP) else _known_mdp(env)
+    kwargs = dict(env_kwargs or {})
+    if kwargs and not isinstance(env, str):
+        raise UserError(
+            f"apprenticeship: env_kwargs ({', '.join(kwargs)}) make the env from its id; got a "
+            f"{type(env).__name__}: give the id, or make the env with them"
+        )
+    mdp = env if isinstance(env, TabularMDP) else _known_mdp(env, kwargs)
     rng = np.random.default_rng(seed)
     problem: _Problem
     if mdp is not None:
+        if learner is not None:
+            raise UserError(
+                "apprenticeship: the world has known dynamics, so every RL step is exact value "
+                "iteration and no RL learner is trained; drop the learner (--set learner.FIELD=V)"
+            )
         problem = _TabularProblem(mdp, cfg)
     else:
         assert not isinstance(env, TabularMDP)
-        problem = _SampledProblem(env, cfg, learner)
+        problem = _SampledProblem(env, cfg, learner, kwargs)
     try:
         if isinstance(expert, Dataset) or _is_trajectories(expert):
             mu_e = empirical_feature_expectations(expert, problem.discount, problem.phi)
@@ -610,6 +629,7 @@ def apprenticeship(
             reward=problem.reward(w_unit),
             converged=converged,
             stationary_policy=stationary,
+            learner=getattr(problem, "learner", None),
             train_s=time.perf_counter() - start_time,
         )
     finally:
@@ -723,12 +743,19 @@ class _SampledProblem:
     """Sampled: a fresh RL learner per RL step, ``mu`` from seeded rollouts."""
 
     def __init__(
-        self, env: str | gym.Env[Any, Any], cfg: ApprenticeshipConfig, learner: Any
+        self,
+        env: str | gym.Env[Any, Any],
+        cfg: ApprenticeshipConfig,
+        learner: Any,
+        env_kwargs: Mapping[str, Any],
     ) -> None:
         self.cfg = cfg
+        self.env_kwargs = dict(env_kwargs)
+        self.learner: LearnerConfig | None = None
+        """The config of the learners the RL steps trained (None until one ran)."""
         self._owned: list[Any] = []
         if isinstance(env, str):
-            self.env: gym.Env[Any, Any] = make(env)
+            self.env: gym.Env[Any, Any] = make(env, **self.env_kwargs)
             self._owned.append(self.env)
         elif isinstance(env, gym.Env):
             self.env = env
@@ -738,7 +765,7 @@ class _SampledProblem:
                 f"{type(env).__name__}"
             )
         obs_space, act_space = self.env.observation_space, self.env.action_space
-        if not (isinstance(obs_space, spaces.Box) and len(obs_space.shape) == 1):
+        if not _features_observed(obs_space):
             raise UserError(
                 f"apprenticeship: without known dynamics the observation is the feature vector "
                 f"phi(s), so it must be a flat Box; got {obs_space}"
@@ -764,7 +791,7 @@ class _SampledProblem:
     def _vector_env(self, n_envs: int) -> VectorEnv:
         if self.vec is None:
             if self.env_id is not None:
-                self.vec = make_vec(self.env_id, n_envs)
+                self.vec = make_vec(self.env_id, n_envs, **self.env_kwargs)
             else:
                 single = self.env
                 self.vec = gym.vector.SyncVectorEnv([lambda: single])
@@ -785,6 +812,7 @@ class _SampledProblem:
                 f"apprenticeship: the learner's gamma ({gamma}) differs from the discount of the "
                 f"feature expectations ({self.discount}); make them equal"
             )
+        self.learner = learner.config
         vec = self._vector_env(learner.config.n_envs)
         return learner.learn(
             vec,
@@ -811,16 +839,36 @@ class _SampledProblem:
             thing.close()
 
 
+def rl_learner(
+    config: ApprenticeshipConfig,
+    seed: int,
+    observation_space: gym.Space[Any] | None = None,
+    action_space: gym.Space[Any] | None = None,
+) -> Learner | None:
+    """The RL step's learner: ``config.learner`` with its defaults, ``gamma = discount`` if set.
+
+    Its registration's ``learner``: ``apprentice train`` builds it and sets its fields from
+    ``--set learner.FIELD=VALUE``; every RL step then trains a fresh learner of its config. None
+    for observations that are not a flat ``Box``: a grid world's states, planned exactly (see
+    the module docs; the sampled path takes only features as observations).
+    """
+    if observation_space is not None and not _features_observed(observation_space):
+        return None
+    cls = registry.learner(config.learner)
+    learner_config: Any = cls.config_class()
+    if config.discount is not None:
+        learner_config = dataclasses.replace(learner_config, gamma=config.discount)
+    return cls(learner_config, seed=seed)
+
+
 def _learner_factory(
     learner: Any, cfg: ApprenticeshipConfig
 ) -> tuple[Callable[[int], Learner], float | None]:
     """``seed -> fresh Learner`` and the learner's ``gamma`` when known up front."""
     if learner is None:
-        cls = registry.learner(cfg.learner)
-        config = cls.config_class()
-        if cfg.discount is not None:
-            config = dataclasses.replace(config, gamma=cfg.discount)
-        learner = config
+        built = rl_learner(cfg, 0)
+        assert built is not None  # no spaces given
+        learner = built.config
     if isinstance(learner, Learner):
         raise UserError(
             "apprenticeship: every RL step trains a fresh learner; pass its config, or a "
@@ -848,10 +896,10 @@ def _learner_factory(
     return (lambda seed: cls(config, seed=seed)), config.gamma
 
 
-def _known_mdp(env: Any) -> TabularMDP | None:
+def _known_mdp(env: Any, env_kwargs: Mapping[str, Any]) -> TabularMDP | None:
     if isinstance(env, str):
-        with make(env) as copy:
-            return _known_mdp(copy)
+        with make(env, **env_kwargs) as copy:
+            return _known_mdp(copy, {})
     mdp = getattr(getattr(env, "unwrapped", env), "mdp", None)
     return mdp if isinstance(mdp, TabularMDP) else None
 
@@ -867,6 +915,11 @@ def _common_horizon(expert: Dataset | Sequence[Trajectory]) -> int | None:
 
 def _is_trajectories(value: Any) -> TypeGuard[Sequence[Trajectory]]:
     return isinstance(value, list | tuple) and bool(value) and isinstance(value[0], Trajectory)
+
+
+def _features_observed(space: gym.Space[Any]) -> TypeGuard[spaces.Box]:
+    """The sampled path's observations: a flat ``Box``, the feature vector itself."""
+    return isinstance(space, spaces.Box) and len(space.shape) == 1
 
 
 def _observation_features(obs: np.ndarray) -> np.ndarray:
@@ -930,6 +983,7 @@ __all__ = [
     "max_margin",
     "mixture_weights",
     "projection_step",
+    "rl_learner",
     "stationary_mixture",
 ]
 
@@ -940,8 +994,24 @@ def train(config: ApprenticeshipConfig, task: Task) -> Trained:
     On a tabular world the policy saved is the stationary policy with the mixture's feature
     expectations (exact); elsewhere the mixture picks a policy per episode, which no saved
     policy does, so the single policy closest to the expert is saved.
+
+    Every env is made with ``task.env_kwargs``. The RL steps train fresh learners of
+    ``task.learner``'s config (the run's :func:`rl_learner` with ``--set learner.*``); a world
+    with known dynamics trains none, and refuses a learner whose settings were changed.
     """
-    res = apprenticeship(task.env_id, task.demos, config, seed=task.seed, progress=task.progress)
+    given = None if task.learner is None else task.learner.config
+    default = rl_learner(config, task.seed)
+    if default is not None and given == default.config:
+        given = None  # the defaults: what apprenticeship builds when given none
+    res = apprenticeship(
+        task.env_id,
+        task.demos,
+        config,
+        learner=given,
+        env_kwargs=task.env_kwargs,
+        seed=task.seed,
+        progress=task.progress,
+    )
     stationary = res.stationary_policy is not None
     figures: dict[str, Any] = {
         "iterations": len(res.margins) - 1,
@@ -955,6 +1025,8 @@ def train(config: ApprenticeshipConfig, task: Task) -> Trained:
         "best_distance": float(res.distances[res.best_index]),
         "saved_policy": "stationary mixture" if stationary else "best",
     }
+    if res.learner is not None:
+        figures["learner"] = {"algo": res.learner.algo, **dataclasses.asdict(res.learner)}
     return Trained(
         policy=res.stationary_policy if res.stationary_policy is not None else res.best_policy,
         reward=res.reward,
@@ -972,7 +1044,9 @@ register(
     make=train,
     summary="Apprenticeship learning (Abbeel & Ng 2004): match the demonstrations' feature "
     "expectations (projection or --set method=max-margin); exact on grid worlds, with an RL "
-    "learner elsewhere (the features are the observation, as apprentice/SensorCar-v0's).",
+    "learner elsewhere (the features are the observation, as apprentice/SensorCar-v0's; "
+    "--set learner.FIELD=V sets it, rl_steps its env steps per RL step).",
+    learner=rl_learner,
     example=Example(
         env="apprentice/GridWorld-v0",
         expert="scripted:gridworld",

@@ -120,7 +120,12 @@ def build_learner(
     learner = algorithm.learner(config, seed, observation_space, action_space)
     items = [*_preset(algorithm, preset), *overrides]
     mine = [i.strip()[len(LEARNER) :] for i in items if i.strip().startswith(LEARNER)]
-    if mine:
+    if mine and learner is None:
+        raise UserError(
+            f"--set learner.*: {algorithm.name} trains no RL learner on a task observed as "
+            f"{observation_space}; drop the learner.* items"
+        )
+    if mine and learner is not None:
         cls = type(learner.config)
         fields = parse_overrides(cls, mine, LEARNER)
         try:
@@ -161,14 +166,16 @@ def train_imitation(
     algorithm = registry.get(args.algo, "imitation", "reward")
     if args.eval_episodes is not None and args.eval_episodes < 1:
         raise UserError("--eval-episodes must be at least 1")
-    if args.steps is not None and (algorithm.learner is None or args.steps < 1):
-        users = [a.name for a in registry.algorithms() if a.learner is not None]
-        raise UserError(f"--steps is the env steps of {_listed(users)} runs, at least 1")
-    if budget is not None and budget.active and algorithm.learner is None:
-        users = [a.name for a in registry.algorithms() if a.learner is not None]
+    # an algorithm whose RL learner's env steps are its own setting (learner_steps None)
+    # trains fresh learners of that config: no one run of a learner to count or to stop
+    stepped = [a.name for a in registry.algorithms() if a.learner_steps is not None]
+    if args.steps is not None and (algorithm.learner_steps is None or args.steps < 1):
+        raise UserError(f"--steps is the env steps of {_listed(stepped)} runs, at least 1")
+    if budget is not None and budget.active and algorithm.learner_steps is None:
         raise UserError(
-            f"--time and --target stop the RL learner in the loop of {_listed(users)} runs; "
-            f"{algorithm.name} has none"
+            f"--time and --target stop the RL learner in the loop of {_listed(stepped)} runs; "
+            f"{algorithm.name} has "
+            + ("none" if algorithm.learner is None else "a fresh one per step")
         )
     if resume and overwrite:
         raise UserError("give --resume (continue the run in --out) or --overwrite (replace it)")
@@ -227,8 +234,8 @@ def train_imitation(
     log_dir = folder.log_dir(algorithm.name)
     steps = args.steps or algorithm.learner_steps
     watch = None
-    if learner is not None:
-        watch = Watch(budget or Budget(), learner.env_steps + (steps or 0), eval_env, seed=seed + 2)
+    if learner is not None and steps is not None:
+        watch = Watch(budget or Budget(), learner.env_steps + steps, eval_env, seed=seed + 2)
     task = Task(
         env_id=env_id,
         env_kwargs=dict(args.env_kwargs),

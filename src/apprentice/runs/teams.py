@@ -391,7 +391,7 @@ def _train_round(
                 expert="random",
                 overrides=tuple(args.of(team, "set")),
                 seed=seed,
-                steps=args.steps if registry.get(learner).learner is not None else None,
+                steps=args.steps if registry.get(learner).learner_steps is not None else None,
                 env_kwargs=env_kwargs,
             ),
             out,

@@ -232,6 +232,32 @@ MEASURING = {
 """What both kinds' ``[references]`` may say about measuring (see :func:`measure`)."""
 
 
+def cell_learner(
+    algorithm: Any,
+    config: Any,
+    items: list[str],
+    spaces: tuple[Any, Any],
+    seed: int,
+    preset: str | None = None,
+) -> Learner | None:
+    """The RL learner in the loop of a cell's algorithm, as ``apprentice train`` builds it.
+
+    Built for ``spaces`` (observations, actions) with the ``learner.*`` items set, which a
+    suite's check builds too; None if the algorithm drives none.
+    """
+    from apprentice.runs.imitation import build_learner
+
+    return build_learner(
+        algorithm,
+        config,
+        items,
+        seed=seed,
+        observation_space=spaces[0],
+        action_space=spaces[1],
+        preset=preset,
+    )
+
+
 def check_measuring(suite: Suite, where: str) -> None:
     """Mistakes in what a suite's ``[references]`` say about measuring."""
     from apprentice.eval import metric

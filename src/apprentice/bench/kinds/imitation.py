@@ -22,6 +22,7 @@ from apprentice.bench.kinds.common import (
     THRESHOLD,
     Curve,
     cell_folder,
+    cell_learner,
     check_measuring,
     check_tasks,
     load_files,
@@ -84,23 +85,16 @@ def _check_imitation(suite: Suite, where: str) -> None:
             if algorithm.learner is not None:  # learner.* items name the learner's fields
                 with make(suite.grid["task"][0]) as env:
                     spaces = env.observation_space, env.action_space
-                imitation.build_learner(
-                    algorithm,
-                    config,
-                    items,
-                    seed=0,
-                    observation_space=spaces[0],
-                    action_space=spaces[1],
-                    preset=given.get("preset"),
-                )
+                cell_learner(algorithm, config, items, spaces, 0, given.get("preset"))
         except UserError as exc:
             raise UserError(f"{where}: [settings.{name}]: {exc}") from exc
         for key in ("steps", "check_every"):
             if key in given and (not isinstance(given[key], int) or given[key] < 1):
                 raise UserError(f"{where}: [settings.{name}] {key} must be a positive integer")
-            if key in given and algorithm.learner is None:
+            if key in given and algorithm.learner_steps is None:
                 raise UserError(
-                    f"{where}: [settings.{name}] {key}: {name} has no RL learner in the loop"
+                    f"{where}: [settings.{name}] {key}: {name} has no RL learner in the loop "
+                    "that a run gives env steps"
                 )
     expert = suite.references.get("expert", "preset")
     if expert != "preset" and not str(expert).startswith("scripted:"):
@@ -201,7 +195,7 @@ def _run_imitation(suite: Suite, cell: Cell, shared: Any) -> dict[str, Any]:
         return _run_peer(suite, cell, shared)
     from apprentice import registry
     from apprentice.registry import Task
-    from apprentice.runs.imitation import build_learner, fit, settings
+    from apprentice.runs.imitation import fit, settings
 
     task, given = str(cell.params["task"]), cell.settings
     algorithm = registry.get(str(given.get("algo", cell.params["learner"])), "imitation", "reward")
@@ -210,15 +204,8 @@ def _run_imitation(suite: Suite, cell: Cell, shared: Any) -> dict[str, Any]:
     demos = shared["demos"].take(int(cell.params["demos"]))
     seed = int(cell.params["seed"])
     meta = demos.metadata
-    learner = build_learner(
-        algorithm,
-        config,
-        items,
-        seed=seed,
-        observation_space=meta.observation_space,
-        action_space=meta.action_space,
-        preset=given.get("preset"),
-    )
+    spaces = meta.observation_space, meta.action_space
+    learner = cell_learner(algorithm, config, items, spaces, seed, given.get("preset"))
     curve, folder = None, None
     if "check_every" in given:
         every = int(given["check_every"])

@@ -28,7 +28,13 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from apprentice.bench.kinds.common import MEASURING, check_measuring, check_tasks, measure
+from apprentice.bench.kinds.common import (
+    MEASURING,
+    cell_learner,
+    check_measuring,
+    check_tasks,
+    measure,
+)
 from apprentice.bench.suite import CellKind, register_kind
 from apprentice.errors import UserError
 
@@ -73,6 +79,7 @@ def _check_irl(suite: Suite, where: str) -> None:
     if not isinstance(refs.get("normalize", False), bool):
         raise UserError(f"{where}: [references] normalize is true or false")
     check_measuring(suite, where)
+    spaces: tuple[Any, Any] | None = None  # the first world's, for the RL learners' checks
     for task in dict.fromkeys(suite.grid["task"] + suite.quick.get("task", ())):
         env_id, kwargs = world(suite, str(task))
         check_tasks((env_id,), where)
@@ -82,6 +89,7 @@ def _check_irl(suite: Suite, where: str) -> None:
                 with make(env_id, **kwargs, **extra) as env:
                     if expert == OPTIMAL:
                         tabular_mdp(env)
+                    spaces = spaces or (env.observation_space, env.action_space)
             except UserError as exc:
                 raise UserError(f"{where}: task {task!r}: {exc}") from exc
             except TypeError as exc:  # an env's own keyword arguments
@@ -93,7 +101,9 @@ def _check_irl(suite: Suite, where: str) -> None:
             raise UserError(f"{where}: [settings.{name}] set is a list of 'FIELD=VALUE'")
         try:
             algorithm = registry.get(str(given.get("algo", name)), "reward")
-            imitation.settings(algorithm, items)
+            config = imitation.settings(algorithm, items)
+            if spaces is not None:  # learner.* items name the RL learner's fields
+                cell_learner(algorithm, config, items, spaces, 0)
         except UserError as exc:
             raise UserError(f"{where}: learner {name!r}: {exc}") from exc
     if any(k < 1 for k in suite.grid["demos"] + suite.quick.get("demos", ())):
@@ -165,12 +175,24 @@ def _run_irl(suite: Suite, cell: Cell, shared: Any) -> dict[str, Any]:
     refs = suite.references
     env_id, kwargs = world(suite, str(cell.params["task"]))
     algorithm = registry.get(str(cell.settings.get("algo", cell.params["learner"])), "reward")
-    config = settings(algorithm, list(cell.settings.get("set", [])))
+    items = list(cell.settings.get("set", []))
+    config = settings(algorithm, items)
     k, seed = int(cell.params["demos"]), int(cell.params["seed"])
     demos = shared["demos"].take(k)
     if algorithm.check is not None:
         algorithm.check(config, env_id, demos)
-    task = Task(env_id=env_id, env_kwargs=kwargs, demos=demos, seed=seed, progress=False)
+    meta = demos.metadata
+    task = Task(
+        env_id=env_id,
+        env_kwargs=kwargs,
+        demos=demos,
+        seed=seed,
+        learner=cell_learner(
+            algorithm, config, items, (meta.observation_space, meta.action_space), seed
+        ),
+        steps=algorithm.learner_steps,
+        progress=False,
+    )
     trained, train_s = fit(algorithm, config, task)
     out: dict[str, Any] = dict(trained.figures)
     measured = measure(trained.policy, env_id, refs, kwargs)
