@@ -81,7 +81,7 @@ def settings(algorithm: Algorithm, overrides: Sequence[str], preset: str | None 
     items = [*_preset(algorithm, preset), *overrides]
     own = [i for i in items if not i.strip().startswith(LEARNER)]
     if len(own) < len(items) and algorithm.learner is None:
-        users = [a.name for a in registry.algorithms() if a.learner is not None]
+        users = sorted(a.name for a in registry.algorithms() if a.learner is not None)
         raise UserError(
             f"--set learner.*: {algorithm.name} has no RL learner in the loop; it is for "
             f"{_listed(users)}"
