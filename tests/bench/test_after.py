@@ -63,6 +63,10 @@ def test_a_cell_names_what_it_runs_after_and_its_key_depends_on_it(suite_file: A
         ),
         ("first = { seed = 7 }", r"suite.toml: \[after\] first: seed = 7 is no cell of the grid"),
         ("first = 3", r"suite.toml: \[after\] first: give a learner or a table of axes"),
+        (
+            'first = { learner = ["second"] }',
+            r"suite.toml: \[after\] first: learner = \['second'\] is no cell of the grid",
+        ),
     ],
 )
 def test_a_cycle_or_an_unknown_dependency_is_refused_in_one_line(

@@ -500,7 +500,7 @@ def _after_table(
                     "{ learner = 'ppo', seed = 0 }"
                 )
             for axis, value in change.items():
-                if value not in values.get(axis, ()):
+                if not _is_axis_value(value) or value not in values.get(axis, ()):
                     raise UserError(
                         f"{where}: [after] {learner}: {axis} = {value!r} is no cell of the grid "
                         f"(its {axis}: {', '.join(map(str, sorted(values.get(axis, ()), key=str))) or 'none'})"
@@ -508,6 +508,11 @@ def _after_table(
             changes.append(dict(change))
         out[learner] = tuple(changes)
     return out
+
+
+def _is_axis_value(value: Any) -> bool:
+    """Whether ``value`` can be a grid's axis value (a list or a table cannot: unhashable)."""
+    return isinstance(value, str | int | float | bool)
 
 
 def _axes(
