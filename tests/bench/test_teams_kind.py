@@ -175,3 +175,46 @@ seed = [0]
         load_suite(suite_file(text))
     assert str(caught.value).startswith(f"{tmp_path / 'suite.toml'}: ")
     assert "\n" not in str(caught.value)
+
+
+@pytest.mark.parametrize(
+    ("dep", "row", "message"),
+    [
+        (
+            'player = "evader"',
+            'player = "evader"\nagainst = ["after"]',
+            r"plays against it as Team Computer, and the cell it runs after \(\[after\]\) leaves "
+            r"a Team Human policy",
+        ),
+        (
+            'team = "computer"\nplayer = "chase"',
+            'human_learner = "bc"\ndemos = "after"',
+            r"records its games as Team Human, and .* leaves a Team Computer policy",
+        ),
+        ('player = "best-response"', 'against = ["after"]', r"the exact best response, which"),
+    ],
+)
+def test_a_row_that_reads_the_wrong_teams_policy_is_refused_when_the_file_loads(
+    suite_file: Any, dep: str, row: str, message: str
+) -> None:
+    text = f"""
+name = "x"
+title = "x"
+kind = "teams"
+
+[grid]
+learner = ["dep", "bad"]
+seed = [0]
+
+[after]
+bad = "dep"
+
+[settings.dep]
+{dep}
+
+[settings.bad]
+{row}
+"""
+    with pytest.raises(UserError, match=message) as caught:
+        load_suite(suite_file(text))
+    assert "\n" not in str(caught.value)

@@ -174,6 +174,22 @@ def _check_row(suite: Suite, row: str, given: Mapping[str, Any]) -> None:
             raise UserError(f"{key} must be a whole number >= 1")
     player, after = given.get("player"), bool(suite.after.get(row))
     scored = _scored_team(given)
+    left = _after_team(suite, row)
+    uses = []  # what the row does with the policy of the cell it runs after, as which team
+    if given.get("demos") == "after":
+        uses.append(("records its games", team))
+    if "after" in given.get("against", []):
+        uses.append(("plays against it", _other(scored)))
+    for use, wanted in uses if left is not None else ():
+        if left == "best-response":
+            raise UserError(
+                "the cell it runs after is the exact best response, which leaves no policy"
+            )
+        if left != wanted:
+            raise UserError(
+                f"it {use} as Team {str(wanted).capitalize()}, and the cell it runs after "
+                f"([after]) leaves a Team {str(left).capitalize()} policy"
+            )
     if given.get("exact") or player == "best-response":
         reason = unsolvable(config)
         if reason is not None:
@@ -203,6 +219,20 @@ def _check_row(suite: Suite, row: str, given: Mapping[str, Any]) -> None:
             raise UserError("against 'after' needs [after]: the cell whose policy plays")
         if name != "after":
             team_player(config, _other(scored), name)
+
+
+def _after_team(suite: Suite, row: str) -> str | None:
+    """The team whose policy the first cell ``row`` runs after leaves (None: no ``[after]``).
+
+    ``best-response`` where that cell is the exact best response, which leaves no policy.
+    """
+    changes = suite.after.get(row, ())
+    if not changes:
+        return None
+    given = suite.settings_for(str(changes[0].get("learner", row)))
+    if given.get("player") == "best-response":
+        return "best-response"
+    return _scored_team(given)
 
 
 def _acting(config: PursuitConfig, team: str, spec: str, seed: int) -> Any:
