@@ -29,6 +29,18 @@ def test_the_target_is_the_tasks_solved_threshold() -> None:
     assert plan.base == preset.settings
 
 
+def test_a_headline_is_a_measured_figure_with_a_target_of_its_own() -> None:
+    args = tune.TuneArgs(algo="ppo", env="CartPole-v1", headline="success_rate")
+    with pytest.raises(UserError, match="--headline success_rate: give --target in its units"):
+        tune.plan_for(args)  # CartPole's 475 is a return, not a share of games won
+    with pytest.raises(UserError, match=r"--headline 'succes_rate': the returns metric measures "):
+        tune.plan_for(
+            tune.TuneArgs(algo="ppo", env="CartPole-v1", headline="succes_rate", target=1)
+        )
+    plan, _ = tune.plan_for(tune.TuneArgs(algo="ppo", env="CartPole-v1", headline="median_return"))
+    assert plan.headline == "median_return" and plan.target == 475.0
+
+
 def test_a_trial_stops_at_the_target_and_ranks_by_steps() -> None:
     plan = tune.Plan(
         algo="ppo",

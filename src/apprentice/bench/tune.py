@@ -281,6 +281,7 @@ def plan_for(args: TuneArgs) -> tuple[Plan, Any]:
     budget = args.steps or preset.steps
     if budget < 1:
         raise UserError("--steps must be at least 1")
+    _check_headline(args)
     target = args.target
     if target is None:
         from apprentice.envs import make
@@ -425,6 +426,33 @@ def _search(args: TuneArgs, plan: Plan, folder: Path) -> list[dict[str, Any]]:
             }
         )
     return rows
+
+
+def _check_headline(args: TuneArgs) -> None:
+    """``--headline``: a figure the returns metric measures on the task, with a fitting target.
+
+    One random episode tells which figures it measures; a figure that is no return
+    (``success_rate``) needs a ``--target`` of its own, as the default target (a solved
+    threshold, a published score) is a return.
+    """
+    from apprentice.bench.kinds.common import random_policy
+    from apprentice.eval import metric
+
+    if args.headline not in ("return", "median_return") and args.target is None:
+        raise UserError(
+            f"--headline {args.headline}: give --target in its units (the default target, the "
+            "task's solved threshold or published score, is a return)"
+        )
+    figures = (
+        metric("returns")
+        .measure(random_policy(args.env), args.env, 1, n_envs=1, seed=EVAL_SEED, deterministic=True)
+        .figures
+    )
+    if args.headline not in figures:
+        raise UserError(
+            f"--headline {args.headline!r}: the returns metric measures {', '.join(figures)} "
+            f"on {args.env}"
+        )
 
 
 def _command(args: TuneArgs) -> str:
