@@ -84,3 +84,24 @@ def test_one_writer_per_folder_and_one_suite(tmp_path: Path) -> None:
     store.save_suite({"name": "one", "grid": {}})
     with pytest.raises(UserError, match="suite 'one'"):
         store.save_suite({"name": "two"})
+
+
+def test_records_measured_against_other_references_are_refused_not_reused(tmp_path: Path) -> None:
+    store = Store(tmp_path)
+    first = {"name": "one", "references": {"eval_episodes": 10, "worlds": {"car": {"n": 1}}}}
+    store.save_suite(first)
+    store.save_suite({**first, "references": {"eval_episodes": 20}})  # no records yet: fine
+    store.save_suite(first)
+    store.append({"key": "a", "status": "ok", "result": {"score": 1.0}})
+    store.save_suite({**first, "grid": {"seed": [0, 1]}})  # a changed grid is fine
+    for changed, field in (
+        ({"eval_episodes": 20, "worlds": {"car": {"n": 1}}}, "eval_episodes"),
+        ({"eval_episodes": 10, "worlds": {"car": {"n": 2}}}, "worlds"),
+        ({"eval_episodes": 10}, "worlds"),
+    ):
+        with pytest.raises(UserError) as caught:
+            store.save_suite({**first, "references": changed})
+        message = str(caught.value)
+        assert message.startswith(str(tmp_path)) and f"[references] {field} changed" in message
+        assert "\n" not in message
+    assert json.loads((tmp_path / "suite.json").read_text()) == {**first, "grid": {"seed": [0, 1]}}

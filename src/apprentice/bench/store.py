@@ -149,13 +149,28 @@ class Store:
         return data
 
     def save_suite(self, suite: Mapping[str, Any]) -> None:
-        """Record the suite; a folder holds one suite's records (a changed grid is fine)."""
+        """Record the suite; a folder holds one suite's records (a changed grid is fine).
+
+        A cell's key holds its grid point, settings and dependencies but not the suite's
+        ``[references]`` (the worlds, expert and episodes it is measured against), so records
+        measured against other references are refused rather than reused.
+        """
         old = self.suite()
         if old is not None and old.get("name") != suite.get("name"):
             raise UserError(
                 f"{self.folder} holds the records of suite {old.get('name')!r}, not "
                 f"{suite.get('name')!r}; give another --out"
             )
+        if old is not None and self.records():
+            before = old.get("references", {})
+            now = json.loads(json.dumps(suite.get("references", {})))
+            changed = sorted(k for k in {*before, *now} if before.get(k) != now.get(k))
+            if changed:
+                raise UserError(
+                    f"{self.folder}: the suite's [references] {changed[0]} changed since its "
+                    "records were measured (the records would be reused as if measured "
+                    "against it); give another --out"
+                )
         self.folder.mkdir(parents=True, exist_ok=True)
         write_atomic(self.folder / "suite.json", json.dumps(suite, indent=1) + "\n")
 
