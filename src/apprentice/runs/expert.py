@@ -310,7 +310,8 @@ def train_expert(
     finally:
         env.close()
         eval_env.close()
-    speed = (learner.env_steps - steps0) / max(train_s, 1e-9)
+    # of training alone: a --target's evaluations are part of the clock, not of the learner's speed
+    speed = (learner.env_steps - steps0) / max(train_s - watch.eval_s, 1e-9)
     result = RunResult(
         algo=learner.algo,
         kind="learner",

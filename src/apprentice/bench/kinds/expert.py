@@ -223,7 +223,8 @@ def _figures(task: str, run: Mapping[str, Any], shared: Mapping[str, Any]) -> di
 
     training = float(run["train_s"]) - float(run.get("eval_s", 0.0))
     speed = int(run["env_steps"]) / training if training > 0 else float("nan")
-    raw = raw_steps_per_second(task, 0.5)
+    # our runs measured their simulator already (train_expert); a peer's record has no such figure
+    raw = run.get("simulator_steps_per_second") or raw_steps_per_second(task, 0.5)
     out: dict[str, Any] = {
         "env_steps": int(run["env_steps"]),
         "train_s": float(run["train_s"]),
