@@ -104,7 +104,8 @@ def _check_imitation(suite: Suite, where: str) -> None:
         try:
             config = imitation.settings(algorithm, items, given.get("preset"))
             if algorithm.learner is not None:  # learner.* items name the learner's fields
-                with make(suite.grid["task"][0]) as env:
+                task = (given.get("tasks") or suite.grid["task"])[0]  # one its cells run on
+                with make(task) as env:
                     spaces = env.observation_space, env.action_space
                 cell_learner(algorithm, config, items, spaces, 0, given.get("preset"))
         except UserError as exc:
