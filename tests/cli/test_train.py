@@ -38,6 +38,8 @@ def test_highway_feature_maxent_from_collect_to_a_retrained_expert(tmp_path: Pat
             "64",
             "--set",
             "n_envs=2",
+            "--set",
+            "n_steps=32",  # one rollout of the 64 steps (the safe defaults' 256 would be 512)
             "--eval-episodes",
             "1",
             "--out",
@@ -45,4 +47,4 @@ def test_highway_feature_maxent_from_collect_to_a_retrained_expert(tmp_path: Pat
             cwd=tmp_path,
         )
     )
-    assert read_json(tmp_path / "rl" / "train.json")["env_steps"] >= 64
+    assert read_json(tmp_path / "rl" / "train.json")["env_steps"] == 64

@@ -21,7 +21,7 @@ from apprentice.nn import Policy
 from apprentice.nn.policy import RandomPolicy
 from apprentice.rewards import LearnedReward, load_reward
 from apprentice.rl import PPO, PPOConfig
-from learner_checks import learn_until
+from learner_checks import learn_until, stop_once
 
 CARTPOLE = References(22.0, 500.0)
 
@@ -134,8 +134,9 @@ def test_the_loss_weights_generator_rows_by_their_sampler_and_demos_by_the_curre
 def test_gcl_reward_trains_a_fresh_ppo_on_cartpole(tmp_path: Path) -> None:
     """The key test: the learned reward, saved and loaded, is all a fresh PPO learns from."""
     demos = _demos()  # one 500-step episode of the scripted controller
-    result = gcl("CartPole-v1", demos, 100_000, seed=0, progress=False)
-    assert result.env_steps >= 100_000 and result.train_s > 0
+    learned = stop_once(lambda p: _score(p) >= 0.9, 100_000)  # within the 100k budget
+    result = gcl("CartPole-v1", demos, 100_000, seed=0, callback=learned, progress=False)
+    assert 0 < result.env_steps <= 100_000 and result.train_s > 0
     assert _score(result.policy) >= 0.9  # the guided policy itself imitates
     result.reward.save(tmp_path / "reward")
     reward = load_reward(tmp_path / "reward")
