@@ -29,6 +29,18 @@ def test_the_target_is_the_tasks_solved_threshold() -> None:
     assert plan.base == preset.settings
 
 
+def test_the_searchs_first_point_is_the_settings_with_the_users_set_items() -> None:
+    args = tune.TuneArgs(algo="ppo", env="CartPole-v1", sets=("learning_rate=0.00123",))
+    plan, preset = tune.plan_for(args)
+    assert "learning_rate" in tune.search_space("ppo")
+    assert preset.settings.get("learning_rate") != 0.00123
+    now = tune.current_settings(plan)
+    assert now["learning_rate"] == 0.00123  # the search starts from what the user runs now
+    assert {k: v for k, v in now.items() if k != "learning_rate"} == {
+        k: v for k, v in preset.settings.items() if k != "learning_rate"
+    }
+
+
 def test_a_headline_is_a_measured_figure_with_a_target_of_its_own() -> None:
     args = tune.TuneArgs(algo="ppo", env="CartPole-v1", headline="success_rate")
     with pytest.raises(UserError, match="--headline success_rate: give --target in its units"):

@@ -262,6 +262,15 @@ def _mean_steps(runs: list[dict[str, Any]]) -> str:
     return f"{sum(got) / len(got):,.0f} mean"
 
 
+def current_settings(plan: Plan) -> dict[str, Any]:
+    """The settings a run of the plan has before a trial's own: the task's, then ``--set``'s."""
+    from apprentice import registry
+    from apprentice.config import parse_overrides
+
+    given = parse_overrides(registry.learner(plan.algo).config_class, list(plan.sets))
+    return {**plan.base, **given}
+
+
 def plan_for(args: TuneArgs) -> tuple[Plan, Any]:
     """The plan of a search, and the preset the task has now; everything checked."""
     from apprentice import registry
@@ -384,7 +393,8 @@ def _search(args: TuneArgs, plan: Plan, folder: Path) -> list[dict[str, Any]]:
     def trainable(config: dict[str, Any]) -> None:
         train_trial(plan, {k: _plain(v) for k, v in config.items()}, args.seed, tune.report)
 
-    current = {k: plan.base[k] for k in space if k in plan.base}
+    now = current_settings(plan)
+    current = {k: now[k] for k in space if k in now}
     searcher = OptunaSearch(
         metric="objective",
         mode="max",
@@ -473,11 +483,7 @@ _SCORE = {"return": "mean return", "success_rate": "success rate"}
 
 
 def _write_preset(path: Path, args: TuneArgs, plan: Plan, preset: Any, result: TuneResult) -> None:
-    from apprentice import registry
-    from apprentice.config import parse_overrides
-
-    given = parse_overrides(registry.learner(args.algo).config_class, list(args.sets))
-    settings = {**plan.base, **given, **result.best}
+    settings = {**current_settings(plan), **result.best}
     env = json.dumps(args.env)
     when = datetime.now(UTC).date().isoformat()
     reached = [r["reached"] for r in result.best_runs]
