@@ -163,9 +163,10 @@ class Algorithm:
     make: Callable[..., Any]
     """A learner: its :class:`~apprentice.rl.learner.Learner` class, ``make(config, seed=)``.
     Imitation and reward learners: ``make(config, task) -> Trained``."""
-    check: Callable[[Any, str, Dataset], None] | None = None
-    """``check(config, env_id, demos)``: what the run would trip on later (the env lacks known
-    dynamics, the demonstrations lack features, ...), raised before anything is written."""
+    check: Callable[[Any, str, Dataset, Mapping[str, Any]], None] | None = None
+    """``check(config, env_id, demos, env_kwargs)``: what the run would trip on later (the env
+    made with ``env_kwargs`` lacks known dynamics, the demonstrations lack features, ...), raised
+    before anything is written."""
     needs_expert: bool = False
     """It asks an expert to label the states its learner visits (DAgger's rounds)."""
     learner: Callable[[Any, int, Any, Any], Learner | None] | None = None
@@ -209,7 +210,7 @@ def register(
     *,
     make: Callable[..., Any],
     summary: str,
-    check: Callable[[Any, str, Dataset], None] | None = None,
+    check: Callable[[Any, str, Dataset, Mapping[str, Any]], None] | None = None,
     needs_expert: bool = False,
     learner: Callable[[Any, int, Any, Any], Learner | None] | None = None,
     learner_steps: int | None = None,

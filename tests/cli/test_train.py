@@ -12,10 +12,12 @@ from cli_helpers import collect_merge, ok, read_json, run_cli, train_feature_max
 def test_highway_feature_maxent_from_collect_to_a_retrained_expert(tmp_path: Path) -> None:
     """Tiny sizes: the CLI path of feature MaxEnt IRL, its saved reward and RL on that reward."""
     collect_merge(tmp_path, "--features", "driving", "--deterministic")
-    sizes = ["iterations=2", "rl_steps=64", "mc_episodes=1", "n_envs=2"]
+    sizes = ["iterations=2", "rl_steps=64", "mc_episodes=1", "n_envs=2", "learner.n_steps=16"]
     ok(train_feature_maxent(tmp_path, *(a for item in sizes for a in ("--set", item))))
     record = read_json(tmp_path / "irl" / "train.json")
     assert record["figures"]["iterations"] == 2 and len(record["figures"]["gaps"]) == 2
+    assert record["figures"]["learner"]["algo"] == "ppo"
+    assert record["figures"]["learner"]["n_steps"] == 16  # --set learner.* reaches the loop
     assert set(record["figures"]["weights"]) == {
         "speed",
         "lane",

@@ -40,6 +40,9 @@ class Corridor(gym.Env[np.ndarray, np.int64]):
         obs[self.x] = 1.0
         return obs
 
+    def __init__(self, horizon: int = 12) -> None:
+        self.horizon = horizon
+
     def reset(self, *, seed=None, options=None):
         super().reset(seed=seed)
         self.x, self.t = 3, 0
@@ -48,7 +51,7 @@ class Corridor(gym.Env[np.ndarray, np.int64]):
     def step(self, action):
         self.x = int(np.clip(self.x + (1 if int(action) == 1 else -1), 0, 6))
         self.t += 1
-        return self._obs(), float(self.x == 6), False, self.t >= 12, {}
+        return self._obs(), float(self.x == 6), False, self.t >= self.horizon, {}
 
 
 def corridor_features(env: gym.Env) -> np.ndarray:
@@ -188,6 +191,24 @@ def test_saved_reward_loads_and_pays_the_same(tmp_path):
     )
     with pytest.raises(UserError, match="cannot be imported again"):
         local.save(tmp_path / "local")
+
+
+def test_every_env_copy_is_made_with_the_env_settings_and_the_learner_is_the_one_given():
+    """``--env-set``: one-step episodes end at cell 2 or 4, so mu_i never reaches an end."""
+    demos = corridor_demos(action=0, episodes=1)
+    cfg = FeatureMaxEntConfig(iterations=1, rl_steps=64, mc_episodes=4, n_envs=2)
+    result = feature_maxent(
+        CORRIDOR,
+        demos,
+        cfg,
+        features=corridor_features,
+        learner=LEARNER,
+        env_kwargs={"horizon": 1},
+        progress=False,
+    )
+    at_right, at_left, position = result.features[0]  # a mean over 4 one-step episodes
+    assert at_right == at_left == 0.0 and 2 / 6 - 1e-9 <= position <= 4 / 6 + 1e-9
+    assert result.learner.algo == "ppo" and result.learner.n_steps == LEARNER.n_steps
 
 
 def test_bc_warm_start_clones_the_demonstrations_before_the_first_iteration():

@@ -124,3 +124,16 @@ def test_callback_can_stop_and_errors():
         DeepMaxEntConfig(inputs="pixels")
     with pytest.raises(UserError, match="discount"):
         MaxEntConfig(discount=1.5)
+
+
+def test_the_check_reads_the_world_made_with_the_runs_env_settings():
+    """``--env-set`` reaches the check: the world it reads is the one the run will learn in."""
+    from apprentice import registry
+
+    check = registry.get("maxent", "reward").check
+    assert check is not None
+    check(MaxEntConfig(), "apprentice/GridWorld-v0", None, {"size": 3})
+    with pytest.raises(UserError, match="GridWorldConfig: unknown field.*no_such"):
+        check(MaxEntConfig(), "apprentice/GridWorld-v0", None, {"no_such": 1})
+    with pytest.raises(UserError, match="no known dynamics"):
+        check(MaxEntConfig(), "CartPole-v1", None, {})

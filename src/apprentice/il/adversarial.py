@@ -385,7 +385,9 @@ class Adversarial(ABC):
         )
 
 
-def _check(config: AdversarialConfig, env_id: str, demos: Dataset) -> None:
+def _check(
+    config: AdversarialConfig, env_id: str, demos: Dataset, env_kwargs: Mapping[str, Any]
+) -> None:
     """The run contract's ``check``: a BC warm start's settings fit the demonstrations."""
     if config.bc is not None:
         check_bc(config.bc, demos.metadata)

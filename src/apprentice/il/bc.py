@@ -478,7 +478,7 @@ register(
     BCConfig,
     make=train,
     summary="Behaviour cloning: supervised learning of the demonstrated actions.",
-    check=lambda config, env_id, demos: check_bc(config, demos.metadata),
+    check=lambda config, env_id, demos, env_kwargs: check_bc(config, demos.metadata),
     presets={"lane-following": IMAGE_PRESET},
     example=Example(
         env="CartPole-v1", expert="scripted:cartpole", demos=2, steps=None, settings=("epochs=5",)

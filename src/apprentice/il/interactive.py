@@ -414,7 +414,7 @@ def register_rounds(
         config,
         make=_trainer(run),
         summary=summary,
-        check=lambda cfg, env_id, demos: check_bc(cfg.bc, demos.metadata),
+        check=lambda cfg, env_id, demos, env_kwargs: check_bc(cfg.bc, demos.metadata),
         needs_expert=True,
         resumable=True,
         presets=presets,

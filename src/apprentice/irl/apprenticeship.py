@@ -854,11 +854,15 @@ def rl_learner(
     """
     if observation_space is not None and not _features_observed(observation_space):
         return None
-    cls = registry.learner(config.learner)
-    learner_config: Any = cls.config_class()
+    return registry.learner(config.learner)(_default_learner_config(config), seed=seed)
+
+
+def _default_learner_config(config: ApprenticeshipConfig) -> Any:
+    """``config.learner``'s defaults, ``gamma = discount`` if set: the RL steps' config."""
+    learner_config: Any = registry.learner(config.learner).config_class()
     if config.discount is not None:
         learner_config = dataclasses.replace(learner_config, gamma=config.discount)
-    return cls(learner_config, seed=seed)
+    return learner_config
 
 
 def _learner_factory(
@@ -866,9 +870,7 @@ def _learner_factory(
 ) -> tuple[Callable[[int], Learner], float | None]:
     """``seed -> fresh Learner`` and the learner's ``gamma`` when known up front."""
     if learner is None:
-        built = rl_learner(cfg, 0)
-        assert built is not None  # no spaces given
-        learner = built.config
+        learner = _default_learner_config(cfg)
     if isinstance(learner, Learner):
         raise UserError(
             "apprenticeship: every RL step trains a fresh learner; pass its config, or a "
@@ -1000,8 +1002,7 @@ def train(config: ApprenticeshipConfig, task: Task) -> Trained:
     with known dynamics trains none, and refuses a learner whose settings were changed.
     """
     given = None if task.learner is None else task.learner.config
-    default = rl_learner(config, task.seed)
-    if default is not None and given == default.config:
+    if given == _default_learner_config(config):
         given = None  # the defaults: what apprenticeship builds when given none
     res = apprenticeship(
         task.env_id,

@@ -36,7 +36,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any, ClassVar, cast
 
 import numpy as np
@@ -164,6 +164,8 @@ class FeatureMaxEntResult:
     """Env steps of the learner's training (the rollouts estimating ``mu_i`` not included)."""
     train_s: float
     """Wall time of the run."""
+    learner: Any = None
+    """The RL learner's config (its ``algo`` names it)."""
 
     @property
     def gaps(self) -> np.ndarray:
@@ -183,6 +185,7 @@ def feature_maxent(
     *,
     features: EnvFeatures | None = None,
     learner: Learner | Any = None,
+    env_kwargs: Mapping[str, Any] | None = None,
     seed: int = 0,
     callback: IterationCallback | None = None,
     progress: bool = True,
@@ -200,6 +203,7 @@ def feature_maxent(
             module-level function, so that ``async`` copies can be sent it and the reward saved).
         learner: the RL learner, untrained (a :class:`~apprentice.rl.learner.Learner`) or its
             config (``PPOConfig(...)``); None: ``config.learner`` with its defaults.
+        env_kwargs: keyword arguments of every env copy (``--env-set``).
         seed: seeds a built learner, the BC warm start and the rollouts: the same seed, the
             same result.
         callback: called after each iteration (see :data:`IterationCallback`).
@@ -214,7 +218,13 @@ def feature_maxent(
     gamma = rl.config.gamma
     mu_e = feature_counts(demos, gamma)
     wrap = functools.partial(FeatureReward, features=phi, weights=np.zeros(len(mu_e)))
-    venv = make_vec(env_id, cfg.n_envs, vectorization_mode=cfg.vectorization, wrappers=[wrap])
+    venv = make_vec(
+        env_id,
+        cfg.n_envs,
+        vectorization_mode=cfg.vectorization,
+        wrappers=[wrap],
+        **dict(env_kwargs or {}),
+    )
     rng = np.random.default_rng(seed)
     w = torch.zeros(len(mu_e), dtype=torch.float64, requires_grad=True)
     optimizer = torch.optim.Adam([w], lr=cfg.learning_rate)
@@ -275,6 +285,7 @@ def feature_maxent(
         env_returns=np.asarray(returns),
         env_steps=rl.env_steps,
         train_s=time.perf_counter() - start,
+        learner=rl.config,
     )
 
 
@@ -318,7 +329,9 @@ __all__ = [
 ]
 
 
-def check(config: FeatureMaxEntConfig, env_id: str, demos: Dataset) -> None:
+def check(
+    config: FeatureMaxEntConfig, env_id: str, demos: Dataset, env_kwargs: Mapping[str, Any]
+) -> None:
     """The run contract's ``check``: the demonstrations carry features; a BC warm start fits.
 
     Record the features with ``apprentice demos collect --features``.
@@ -328,9 +341,31 @@ def check(config: FeatureMaxEntConfig, env_id: str, demos: Dataset) -> None:
         check_bc(config.bc, demos.metadata)
 
 
+def rl_learner(
+    config: FeatureMaxEntConfig,
+    seed: int,
+    observation_space: Any = None,
+    action_space: Any = None,
+) -> Learner:
+    """The learner in the loop: ``config.learner`` with its defaults.
+
+    Its registration's ``learner``: ``apprentice train`` builds it and sets its fields from
+    ``--set learner.FIELD=VALUE`` (its ``n_envs`` is not used: ``config.n_envs`` is).
+    """
+    return registry.learner(config.learner)(seed=seed)
+
+
 def train(config: FeatureMaxEntConfig, task: Task) -> Trained:
-    """The run contract's ``make``: feature MaxEnt IRL in the task's env."""
-    fm = feature_maxent(task.env_id, task.demos, config, seed=task.seed, progress=task.progress)
+    """The run contract's ``make``: feature MaxEnt IRL in the task's env, with its settings."""
+    fm = feature_maxent(
+        task.env_id,
+        task.demos,
+        config,
+        learner=task.learner,
+        env_kwargs=task.env_kwargs,
+        seed=task.seed,
+        progress=task.progress,
+    )
     names = fm.reward.names or tuple(str(i) for i in range(len(fm.weights)))
     figures = {
         "iterations": len(fm.gaps),
@@ -339,6 +374,7 @@ def train(config: FeatureMaxEntConfig, task: Task) -> Trained:
         "learner_features": dict(zip(names, fm.features[-1].tolist(), strict=True)),
         "gaps": fm.gaps.tolist(),
         "env_returns": fm.env_returns.tolist(),
+        "learner": {"algo": fm.learner.algo, **dataclasses.asdict(fm.learner)},
     }
     return Trained(
         policy=fm.policy,
@@ -355,9 +391,11 @@ register(
     make=train,
     summary="Feature-based MaxEnt IRL with an RL learner (PPO) in the loop: a reward linear in "
     "features the simulator reports (--set features=driving: highway-env's speed, lane, "
-    "headway, crashed); record the demonstrations with `demos collect --features driving`. "
+    "headway, crashed); record the demonstrations with `demos collect --features driving`; "
+    "--set learner.FIELD=V sets the RL learner in the loop. "
     "The reward lands in OUT/reward, ready for `apprentice expert train ENV --reward OUT/reward`.",
     check=check,
+    learner=rl_learner,
     example=Example(
         env="merge-v0",
         expert="scripted:idm-mobil",

@@ -31,7 +31,7 @@ loses, under the true reward, against the true optimum.
 from __future__ import annotations
 
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any, ClassVar
 
@@ -311,9 +311,11 @@ def maxent_irl(
     )
 
 
-def check_known_dynamics(config: Any, env_id: str, demos: Any) -> None:
-    """The run contract's ``check`` of a tabular IRL algorithm: ``env_id`` has known dynamics."""
-    mdp_of(env_id)
+def check_known_dynamics(
+    config: Any, env_id: str, demos: Any, env_kwargs: Mapping[str, Any]
+) -> None:
+    """The run contract's ``check`` of a tabular IRL algorithm: the world has known dynamics."""
+    mdp_of(env_id, **env_kwargs)
 
 
 def train(config: MaxEntConfig, task: Task) -> Trained:

@@ -207,7 +207,7 @@ def train_imitation(
         **args.env_kwargs,
     )
     if algorithm.check is not None:
-        algorithm.check(config, env_id, dataset)
+        algorithm.check(config, env_id, dataset, args.env_kwargs)
     spec, labeler, scorer = _experts(algorithm, args.expert, dataset, seed)
     if isinstance(labeler, KeyboardExpert):
         if getattr(config, "n_envs", 1) != 1:

@@ -180,7 +180,7 @@ def _run_irl(suite: Suite, cell: Cell, shared: Any) -> dict[str, Any]:
     k, seed = int(cell.params["demos"]), int(cell.params["seed"])
     demos = shared["demos"].take(k)
     if algorithm.check is not None:
-        algorithm.check(config, env_id, demos)
+        algorithm.check(config, env_id, demos, kwargs)
     meta = demos.metadata
     task = Task(
         env_id=env_id,
