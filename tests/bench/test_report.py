@@ -130,3 +130,26 @@ def test_a_text_column_counts_its_values() -> None:
     assert _column(["target", "time", "target"]) == "target 2/3, time 1/3"
     assert _column([]) == ""
     assert _column([[71.8, 2.414], [3, 1.0]]) == "71.80 2.41; 3.00 1.00"  # a figure per iteration
+
+
+def test_a_ratio_column_divides_our_mean_by_each_peers() -> None:
+    """rl-vs-sb3's steps/s over stable-baselines3's, by hand: (300 + 100) / 2 over 100."""
+
+    def rec(lib: str, learner: str, seed: int, sps: float) -> dict[str, Any]:
+        cell = {"task": "CartPole-v1", "learner": learner, "seed": seed, "lib": lib}
+        result = {"normalized": 1.0, "steps_per_second": sps, "train_s": 1.0}
+        return {"key": f"{lib}{learner}{seed}", "cell": cell, "status": "ok", "result": result}
+
+    suite = load_suite("rl-vs-sb3").to_dict()
+    records = [
+        rec("apprentice", "ppo", 0, 300.0),
+        rec("apprentice", "ppo", 1, 100.0),
+        rec("stable-baselines3", "ppo", 0, 100.0),
+        rec("apprentice", "acktr", 0, 50.0),  # no peer: a blank ratio
+    ]
+    md = report.build(suite, records, render=False).markdown()
+    header = next(line for line in md.splitlines() if line.startswith("| task |"))
+    assert header.rstrip(" |").endswith("apprentice ÷ stable-baselines3: steps_per_second")
+    ppo = next(line for line in md.splitlines() if line.startswith("| CartPole-v1 | ppo |"))
+    acktr = next(line for line in md.splitlines() if line.startswith("| CartPole-v1 | acktr |"))
+    assert ppo.rstrip(" |").endswith("2.00x") and acktr.rstrip().endswith("|  |")

@@ -124,6 +124,14 @@ def test_only_on_the_command_line_is_refused_in_one_line_before_anything_runs(
         (("[quick]", "[quick"), "not valid TOML"),
         (("steps = 2048", 'steps = 2048\ntasks = ["Pendulum-v1"]'), "tasks: a list of the grid's"),
         (("steps = 2048", 'steps = 2048\ntasks = "CartPole-v1"'), "got 'CartPole-v1'"),
+        (
+            ('kind = "imitation"', 'kind = "imitation"\nratios = ["train_s"]'),
+            "not one of the columns",
+        ),
+        (
+            ('kind = "imitation"', 'kind = "imitation"\ncolumns = ["x"]\nratios = "x"'),
+            "ratios is a list",
+        ),
     ],
 )
 def test_a_bad_suite_is_refused_in_one_line(
@@ -134,6 +142,14 @@ def test_a_bad_suite_is_refused_in_one_line(
     path = write(tmp_path, GOOD.replace(old, new, 1))
     with pytest.raises(UserError, match=message.replace("(", r"\(")):
         load_suite(path)
+
+
+def test_ratios_need_a_peer_to_divide_by(tmp_path: Path) -> None:
+    alone = GOOD.split("[[peers]]")[0].replace(
+        'kind = "imitation"', 'kind = "imitation"\ncolumns = ["x"]\nratios = ["x"]'
+    )
+    with pytest.raises(UserError, match=r"the suite runs no \[\[peers\]\]"):
+        load_suite(write(tmp_path, alone))
 
 
 NOT_TEXT = {"utf16-garbage": b"\xff\xfe\x00garbage", "png": b"\x89PNG\r\n\x1a\n\x00\x00\x00\rIHDR"}

@@ -25,7 +25,7 @@ import numpy as np
 from apprentice._fs import write_atomic
 from apprentice.bench import aggregate
 from apprentice.bench.store import Store
-from apprentice.bench.suite import Cell
+from apprentice.bench.suite import LIB, Cell
 from apprentice.errors import UserError
 
 
@@ -235,10 +235,12 @@ def _scores(
         tuple(p.get(a) for a in axes): p for p in suite.get("published", ()) if "score" in p
     }
     columns = [str(c) for c in suite.get("columns", ())]
+    ratios = [(lib, str(c)) for lib in libs if lib != LIB for c in suite.get("ratios", ())]
     header = [*axes]
     for lib in libs:
         header += [f"{lib}: {metric} ± sd (seeds)", *(f"{lib}: {c}" for c in columns)]
         header.append(f"{lib}: train s")
+    header += [f"{LIB} ÷ {lib}: {c}" for lib, c in ratios]
     if published:
         header.append("published")
     table = []
@@ -252,6 +254,8 @@ def _scores(
             for c in columns:
                 line.append(_column([r["result"][c] for r in recs if c in r["result"]]))
             line.append(f"{np.mean(secs):.1f}" if secs else "")
+        for lib, c in ratios:
+            line.append(_ratio(rows[point].get(LIB, []), rows[point].get(lib, []), c))
         if published:
             pub = published.get(point)
             line.append(f"{pub['score']:.2f} ({pub['source']})" if pub else "")
@@ -262,6 +266,15 @@ def _scores(
         f"training seconds are the mean per cell, {_threads(done)}."
     )
     report.table(header, table)
+
+
+def _ratio(ours: Sequence[Mapping[str, Any]], theirs: Sequence[Mapping[str, Any]], c: str) -> str:
+    """The mean of ``c`` over our seeds over the peer's mean (blank where either has none)."""
+    mine = [float(r["result"][c]) for r in ours if c in r["result"]]
+    peer = [float(r["result"][c]) for r in theirs if c in r["result"]]
+    if not mine or not peer or float(np.mean(peer)) == 0.0:
+        return ""
+    return f"{float(np.mean(mine)) / float(np.mean(peer)):.2f}x"
 
 
 def _pivot(

@@ -83,6 +83,8 @@ FIELDS = {
     "peers": "other libraries run as cells: lib, version, learners, tasks, demos",
     "retries": "how often a failed cell is retried before it is recorded as failed",
     "columns": "figures of a cell's result the report shows beside the score (means over seeds)",
+    "ratios": "columns the report also gives as apprentice's mean over each peer's (a column "
+    "per peer, e.g. ratios = ['steps_per_second'])",
     "after": "per learner: the cells its cells run after and read the output of (see above)",
 }
 """Top-level fields of a suite file and what each holds."""
@@ -188,6 +190,7 @@ class Suite:
     about: str = ""
     retries: int = 2
     columns: tuple[str, ...] = ()
+    ratios: tuple[str, ...] = ()
     after: Mapping[str, tuple[Mapping[str, Any], ...]] = field(default_factory=dict)
     """learner -> the axes changed to reach each cell its cells run after."""
     source: str = ""
@@ -297,6 +300,7 @@ class Suite:
             ],
             "retries": self.retries,
             "columns": list(self.columns),
+            **({"ratios": list(self.ratios)} if self.ratios else {}),
             **(
                 {"after": {k: [dict(c) for c in v] for k, v in self.after.items()}}
                 if self.after
@@ -447,6 +451,14 @@ def suite_from_dict(data: Mapping[str, Any], where: str = "suite") -> Suite:
     columns = data.get("columns", [])
     if not isinstance(columns, list) or not all(isinstance(c, str) for c in columns):
         raise fail("columns is a list of result fields, e.g. columns = ['collision_rate']")
+    ratios = data.get("ratios", [])
+    if not isinstance(ratios, list) or not all(isinstance(c, str) for c in ratios):
+        raise fail("ratios is a list of columns, e.g. ratios = ['steps_per_second']")
+    if set(ratios) - set(columns):
+        missing = sorted(set(ratios) - set(columns))[0]
+        raise fail(f"ratios: {missing!r} is not one of the columns; add it to columns first")
+    if ratios and not peers:
+        raise fail("ratios compare apprentice with a peer's cells; the suite runs no [[peers]]")
     after = _after_table(data.get("after", {}), kind, grid, quick, where)
     suite = Suite(
         name=data["name"],
@@ -461,6 +473,7 @@ def suite_from_dict(data: Mapping[str, Any], where: str = "suite") -> Suite:
         about=str(data.get("about", "")),
         retries=retries,
         columns=tuple(columns),
+        ratios=tuple(ratios),
         after=after,
         source=where,
     )
