@@ -213,8 +213,9 @@ def profiles(
 ) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
     """Performance profiles: the fraction of runs scoring above each tau, with 95% bands."""
 
-    def profile(x: np.ndarray) -> np.ndarray:
-        return np.array([np.mean(x > tau) for tau in taus])
+    def profile(x: np.ndarray) -> np.ndarray:  # every tau at once: 2,000 resamples per method
+        out: np.ndarray = (x.reshape(-1, 1) > taus).mean(axis=0)
+        return out
 
     # rliable's create_performance_profile (its score-distribution profile), with the
     # bootstrap drawing from its own generator
