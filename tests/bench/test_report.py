@@ -153,3 +153,24 @@ def test_a_ratio_column_divides_our_mean_by_each_peers() -> None:
     ppo = next(line for line in md.splitlines() if line.startswith("| CartPole-v1 | ppo |"))
     acktr = next(line for line in md.splitlines() if line.startswith("| CartPole-v1 | acktr |"))
     assert ppo.rstrip(" |").endswith("2.00x") and acktr.rstrip().endswith("|  |")
+
+
+def test_a_cell_that_trained_rounds_gets_its_win_rate_matrix(tmp_path: Path) -> None:
+    """The teams suite's iterative row: its matrix as a table and a heat map."""
+    suite = load_suite("teams").to_dict()
+    matrix = {"human": ["evader", "H1", "H3"], "computer": ["chase", "C2"]}
+    matrix["won"] = [[0.386, 0.02], [0.365, 0.13], [0.31, 0.888]]
+    result = {
+        "success_rate": 0.31,
+        "rounds": [{"round": i, "team": t} for i, t in enumerate(("human", "computer", "human"))],
+        "matrix": matrix,
+        "exploitabilities": {"chase": 0.676, "C2": 0.926},
+    }
+    cell = {"learner": "iterative", "seed": 0, "lib": "apprentice"}
+    records = [{"key": "k", "cell": cell, "status": "ok", "result": result}]
+    built = report.build(suite, records)
+    md = built.markdown()
+    assert "### iterative seed 0: 3 rounds" in md
+    assert "| H3 | 31.0% | 88.8% |" in md and "| exploitability | 67.6% | 92.6% |" in md
+    png = built.figures["matrix-iterative-seed-0.png"]
+    assert png[:4] == b"\x89PNG"

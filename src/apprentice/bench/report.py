@@ -184,6 +184,7 @@ def build(
     _reached(report, suite, done)
     _aggregates(report, suite, done, metric)
     _figures(report, suite, done, metric, render)
+    _matrices(report, done, render)
     _failures(report, failed)
     return report
 
@@ -605,6 +606,56 @@ def _figures(
                 else "every task and seed"
             )
             + ") above each score, with 95% stratified bootstrap bands",
+        )
+
+
+def _matrices(report: Report, done: Sequence[Mapping[str, Any]], render: bool) -> None:
+    """The win-rate matrix of every cell that trained several rounds (the teams kind's)."""
+    rounds = [r for r in done if len(r["result"].get("rounds", ())) > 1 and "matrix" in r["result"]]
+    if not rounds:
+        return
+    import tempfile
+
+    from apprentice.eval.plots import win_matrix
+
+    report.heading("Win-rate matrices")
+    report.text(
+        "Every cell that trained rounds: Team Human's share of new games won, each human policy "
+        "(rows) against each computer policy (columns); exploitability (where solved) is the "
+        "exact best response's win rate against that computer policy, over the same starts."
+    )
+    for r in sorted(rounds, key=lambda r: (str(r["cell"].get("learner")), r["cell"].get("seed"))):
+        m = r["result"]["matrix"]
+        exploit = r["result"].get("exploitabilities", {})
+        name = f"{r['cell'].get('learner')} seed {r['cell'].get('seed')}"
+        header = ["Team Human \\ Team Computer", *m["computer"]]
+        rows = [
+            [h, *("-" if v is None else f"{100 * float(v):.1f}%" for v in won)]
+            for h, won in zip(m["human"], m["won"], strict=True)
+        ]
+        if exploit:
+            rows.append(
+                [
+                    "exploitability",
+                    *(
+                        f"{100 * float(exploit[c]):.1f}%" if c in exploit else "-"
+                        for c in m["computer"]
+                    ),
+                ]
+            )
+        report.heading(f"{name}: {len(r['result']['rounds'])} rounds", 3)
+        report.table(header, rows)
+        won = np.array([[np.nan if v is None else float(v) for v in row] for row in m["won"]])
+        png = b""
+        if render:
+            with tempfile.TemporaryDirectory() as tmp:
+                path = win_matrix(
+                    won, m["human"], m["computer"], Path(tmp) / "m.png", title=f"{name}"
+                )
+                png = path.read_bytes()
+        safe = "".join(ch if ch.isalnum() else "-" for ch in name)
+        report.figure(
+            f"matrix-{safe}.png", png, f"Win-rate matrix of {name}: Team Human's share of games won"
         )
 
 
