@@ -2,10 +2,15 @@
 
 from __future__ import annotations
 
+import runpy
+from pathlib import Path
+
 import numpy as np
 import pytest
 
 from apprentice.bench import aggregate
+
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def records(table: dict[tuple[str, str], list[float]]) -> list[dict]:
@@ -90,3 +95,41 @@ def test_profiles_count_runs_above_each_tau() -> None:
     dist, cis = aggregate.profiles(scores, taus, reps=100)
     np.testing.assert_allclose(dist["m"], [1.0, 0.75, 0.5, 0.25, 0.0])
     assert cis["m"].shape == (2, 5)
+
+
+def test_the_batched_bootstrap_gives_rliables_intervals_to_the_last_digit() -> None:
+    # rliable's own stratified bootstraps (benchmarks/bootstrap.py, one statistic per Python
+    # call) on matrices with ties, with different numbers of runs, and with a single run
+    reference = runpy.run_path(str(ROOT / "benchmarks" / "bootstrap.py"))["rliable_interval"]
+    rng = np.random.default_rng(7)
+    scores = {
+        "x": rng.integers(0, 4, size=(5, 3)) / 3,
+        "y": rng.integers(0, 4, size=(3, 3)) / 3,
+        "z": rng.random((5, 3)),
+        "one": rng.random((1, 3)),
+    }
+    taus = np.linspace(-0.1, 1.1, 13)
+    for reps in (300, 2000):
+        got = aggregate.iqm_estimates(scores, reps=reps, seed=3)
+        for name, x in scores.items():
+            point, bounds = reference(
+                [x], lambda a: np.array([aggregate.iqm(a)]), reps=reps, seed=3
+            )
+            assert got[name] == aggregate.Estimate(point[0], *bounds[:, 0], *x.shape)
+        pairs = [("x", "y"), ("x", "z"), ("y", "one")]
+        got_pairs = aggregate.improvement(scores, pairs, reps=reps, seed=3)
+        for a, b in pairs:
+            point, bounds = reference(
+                [scores[a], scores[b]],
+                lambda s, t: np.array([aggregate.probability_of_improvement(s, t)]),
+                reps=reps,
+                seed=3,
+            )
+            runs = min(scores[a].shape[0], scores[b].shape[0])
+            assert got_pairs[(a, b)] == aggregate.Estimate(point[0], *bounds[:, 0], runs, 3)
+        dist, cis = aggregate.profiles({"y": scores["y"]}, taus, reps=reps, seed=3)
+        point, bounds = reference(
+            [scores["y"]], lambda a: (a.reshape(-1, 1) > taus).mean(axis=0), reps=reps, seed=3
+        )
+        np.testing.assert_array_equal(dist["y"], point)
+        np.testing.assert_array_equal(cis["y"], bounds)

@@ -1,8 +1,10 @@
-"""Aggregates of a suite's records with rliable: IQM, bootstrap intervals, profiles, P(X > Y).
+"""Aggregates of a suite's records, rliable's: IQM, bootstrap intervals, profiles, P(X > Y).
 
 rliable is Agarwal et al. 2021, "Deep RL at the edge of the statistical precipice":
 interquartile means with 95% stratified bootstrap intervals, performance profiles and
-probabilities of improvement.
+probabilities of improvement. Its bootstraps call the statistic once per replication from
+Python, which took most of a report's time; :func:`interval` computes every replication at
+once, from the same draws, and gives rliable's intervals to the last digit.
 
 Scores are arranged as rliable expects, a runs x tasks matrix per method (a method is a
 learner of a library). The runs of a task are its cells over seeds (and, for the aggregate
@@ -85,51 +87,39 @@ def matrices(
 def iqm(scores: np.ndarray) -> float:
     """Interquartile mean: the mean of the middle 50% of all runs of all tasks.
 
-    rliable's ``aggregate_iqm`` (SciPy's 25% trimmed mean) in plain NumPy: the bootstrap calls
-    it thousands of times, and SciPy's argument checks took most of a report's time.
+    rliable's ``aggregate_iqm`` (SciPy's 25% trimmed mean) in plain NumPy.
     """
-    flat = np.sort(np.asarray(scores, dtype=float).ravel())
-    cut = int(0.25 * flat.size)
-    return float(flat[cut : flat.size - cut].mean())
+    return float(_iqms(np.asarray(scores, dtype=float)[None])[0])
+
+
+def _iqms(batch: np.ndarray) -> np.ndarray:
+    """:func:`iqm` of each ``batch[i]`` (runs x tasks), at once."""
+    flat = np.sort(batch.reshape(batch.shape[0], -1), axis=1)
+    cut = int(0.25 * flat.shape[1])
+    out: np.ndarray = flat[:, cut : flat.shape[1] - cut].mean(axis=1)
+    return out
 
 
 def probability_of_improvement(x: np.ndarray, y: np.ndarray) -> float:
     """P(X > Y) over runs x (runs x tasks) and y (runs' x tasks), ties half, averaged over tasks.
 
     rliable's ``probability_of_improvement`` (the Mann-Whitney U statistic over n m, per task)
-    computed on every pair of runs at once, for the same reason as :func:`iqm`.
+    computed on every pair of runs at once.
     """
     a, b = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
-    wins = (a[:, None, :] > b[None, :, :]).mean(axis=(0, 1))
-    ties = (a[:, None, :] == b[None, :, :]).mean(axis=(0, 1))
-    return float((wins + 0.5 * ties).mean())
+    return float(_improvements(a[None], b[None])[0])
 
 
-def _bootstraps() -> tuple[type[Any], type[Any]]:
-    """Rliable's two stratified bootstraps, drawing from the generator they are given.
-
-    rliable 1.2 draws its resampled run indices from NumPy's global generator whatever
-    ``random_state`` it is handed, so the same records gave different intervals; these draw
-    from the bootstrap's own generator (arch's ``seed``), and are otherwise rliable's.
-    """
-    from rliable import library as rly
-
-    class Stratified(rly.StratifiedBootstrap):  # type: ignore[misc]
-        def update_indices(self) -> tuple[np.ndarray, ...]:
-            runs = self.generator.choice(self._num_items, self._args_shape, replace=True)
-            return (runs, *self._strata_indices)
-
-    class Independent(rly.StratifiedIndependentBootstrap):  # type: ignore[misc]
-        def _get_indices(
-            self, num_runs: int, shape: tuple[int, ...], strata: list[np.ndarray]
-        ) -> tuple[np.ndarray, ...]:
-            return (self.generator.choice(num_runs, shape, replace=True), *strata)
-
-    return Stratified, Independent
+def _improvements(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """:func:`probability_of_improvement` of each pair ``a[i]``, ``b[i]``, at once."""
+    pairs_a, pairs_b = a[:, :, None, :], b[:, None, :, :]
+    wins = (pairs_a > pairs_b).mean(axis=(1, 2)) + 0.5 * (pairs_a == pairs_b).mean(axis=(1, 2))
+    out: np.ndarray = wins.mean(axis=1)
+    return out
 
 
 def interval(
-    scores: np.ndarray | Sequence[np.ndarray],
+    scores: Sequence[np.ndarray],
     func: Any,
     *,
     reps: int = REPS,
@@ -137,23 +127,48 @@ def interval(
 ) -> tuple[np.ndarray, np.ndarray]:
     """``func``'s point estimate and 95% percentile interval by stratified bootstrap.
 
-    ``scores`` is one runs x tasks matrix, or several (resampled independently, as for a
-    probability of improvement); runs are resampled within each task.
-    """
-    import warnings
+    ``scores`` are runs x tasks matrices, each resampled independently; runs are resampled
+    within each task. ``func(*batches)`` takes each matrix's resamples stacked on a leading
+    axis and gives one row of estimates per resample.
 
-    stratified, independent = _bootstraps()
-    generator = np.random.default_rng(seed)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", FutureWarning)  # arch's notes on its own API
-        if isinstance(scores, np.ndarray):
-            boot = stratified(scores, seed=generator)
-            point = func(scores)
-        else:
-            boot = independent(*scores, seed=generator)
-            point = func(*scores)
-        bounds = boot.conf_int(func, reps=reps, size=0.95, method="percentile")
-    return np.asarray(point, dtype=float), np.asarray(bounds, dtype=float)
+    rliable's stratified bootstraps (``StratifiedBootstrap`` for one matrix,
+    ``StratifiedIndependentBootstrap`` for several) on arch's percentile interval, computing
+    every resample at once instead of one per Python call: the same draws from the same
+    generator, so the same intervals (``tests/bench/test_aggregate.py`` checks them against
+    rliable's). Over the checked-in records' reports, 46 times sooner (2.2 s against 102 s:
+    ``python benchmarks/bootstrap.py``).
+    """
+    arrays = [np.asarray(x, dtype=float) for x in scores]
+    draws = _draws(np.random.default_rng(seed), [x.shape for x in arrays], reps)
+    batches = [x[d, np.arange(x.shape[1])] for x, d in zip(arrays, draws, strict=True)]
+    point = np.asarray(func(*(x[None] for x in arrays)), dtype=float)[0]
+    results = np.asarray(func(*batches), dtype=float)
+    alpha = (1.0 - 0.95) / 2  # arch's percentiles, rounding included
+    edges = [100 * alpha, 100 * (1.0 - alpha)]
+    bounds = np.array([np.percentile(results[:, i], edges) for i in range(point.size)])
+    return point, bounds.T
+
+
+def _draws(
+    generator: np.random.Generator, shapes: Sequence[tuple[int, ...]], reps: int
+) -> list[np.ndarray]:
+    """Each matrix's resampled run indices, ``reps`` x runs x tasks, in rliable's order.
+
+    rliable draws ``choice(runs, shape)`` for each matrix in turn, replication by replication;
+    ``choice`` with replacement is ``integers(0, runs, shape)``, and consecutive draws of one
+    bound are one draw of their total size, so matrices with as many runs take one call.
+    """
+    sizes = [int(np.prod(shape)) for shape in shapes]
+    runs = {shape[0] for shape in shapes}
+    if len(runs) == 1:
+        flat = generator.integers(0, runs.pop(), size=(reps, sum(sizes)))
+        parts = np.split(flat, np.cumsum(sizes)[:-1], axis=1)
+        return [p.reshape(reps, *shape) for p, shape in zip(parts, shapes, strict=True)]
+    out = [np.empty((reps, *shape), dtype=np.int64) for shape in shapes]
+    for r in range(reps):
+        for drawn, shape in zip(out, shapes, strict=True):
+            drawn[r] = generator.integers(0, shape[0], size=shape)
+    return out
 
 
 def iqm_estimates(
@@ -164,7 +179,7 @@ def iqm_estimates(
     for name, x in scores.items():
         if not x.size:
             continue
-        point, bounds = interval(x, lambda a: np.array([iqm(a)]), reps=reps, seed=seed)
+        point, bounds = interval([x], lambda a: _iqms(a)[:, None], reps=reps, seed=seed)
         out[name] = Estimate(
             point=float(point[0]),
             low=float(bounds[0][0]),
@@ -193,10 +208,7 @@ def improvement(
         if a is None or b is None or a.shape[1] != b.shape[1] or not a.size or not b.size:
             continue
         point, bounds = interval(
-            [a, b],
-            lambda s, t: np.array([probability_of_improvement(s, t)]),
-            reps=reps,
-            seed=seed,
+            [a, b], lambda s, t: _improvements(s, t)[:, None], reps=reps, seed=seed
         )
         out[(x, y)] = Estimate(
             point=float(point[0]),
@@ -213,8 +225,8 @@ def profiles(
 ) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
     """Performance profiles: the fraction of runs scoring above each tau, with 95% bands."""
 
-    def profile(x: np.ndarray) -> np.ndarray:  # every tau at once: 2,000 resamples per method
-        out: np.ndarray = (x.reshape(-1, 1) > taus).mean(axis=0)
+    def profile(batch: np.ndarray) -> np.ndarray:  # every resample and every tau at once
+        out: np.ndarray = (batch.reshape(batch.shape[0], -1, 1) > taus).mean(axis=1)
         return out
 
     # rliable's create_performance_profile (its score-distribution profile), with the
@@ -222,5 +234,5 @@ def profiles(
     dist, cis = {}, {}
     for name, x in scores.items():
         if x.size:
-            dist[name], cis[name] = interval(x, profile, reps=reps, seed=seed)
+            dist[name], cis[name] = interval([x], profile, reps=reps, seed=seed)
     return dist, cis
