@@ -520,3 +520,39 @@ def test_a_reference_row_or_a_row_s_tasks_refused_in_one_line(
     with pytest.raises(UserError, match=message) as caught:
         load_suite(path)
     assert "\n" not in str(caught.value) and str(path) in str(caught.value)
+
+
+SAFE_DEFAULTS = """
+name = "safe-defaults-test"
+title = "MountainCar-v0 with the safe defaults"
+kind = "expert"
+
+[grid]
+task = ["MountainCar-v0"]
+learner = ["auto"]
+seed = [0]
+
+[settings."*"]
+preset = "none"
+steps = 512
+
+[references]
+eval_episodes = 1
+"""
+
+
+def test_an_expert_cell_with_preset_none_trains_the_safe_defaults(tmp_path: Path) -> None:
+    path = tmp_path / "suite.toml"
+    path.write_text(SAFE_DEFAULTS)
+    suite = load_suite(path)
+    (cell,) = suite.cells()
+    kind = kinds.get("expert")
+    shared = kind.prepare(suite, cell, None)
+    record = kind.run(suite, cell, shared)
+    # MountainCar-v0's preset is DQN; the safe default for discrete actions is PPO, and the
+    # score is still held to the preset's published reference
+    assert record["algo"] == "ppo" and record["env_steps"] >= 512
+    assert shared["expert"] == -100.8  # rl-zoo's DQN on MountainCar-v0
+    path.write_text(SAFE_DEFAULTS.replace('preset = "none"', 'preset = "tuned"'))
+    with pytest.raises(UserError, match=r"\[settings.\*\]: preset 'tuned': give auto or none"):
+        load_suite(path)

@@ -44,6 +44,8 @@ if TYPE_CHECKING:
 
 EXPERT_SETTINGS = {
     "steps": "env steps (default: the preset's budget)",
+    "preset": "'auto' (the task's tuned settings, the default) or 'none' (the safe defaults a "
+    "task with no preset gets), as `apprentice expert train --preset`",
     "set": "FIELD=VALUE settings of the learner, as `apprentice expert train --set` (apprentice's "
     "cells, and a peer's with peer_settings = 'apprentice')",
     "time": "stop training at this wall time (`--time`: 90s, 30m, 1h)",
@@ -57,6 +59,7 @@ EXPERT_SETTINGS = {
     "for the task, the default) or 'apprentice' (the apprentice cell's config, translated)",
 }
 PEER_SETTINGS = ("rl-zoo", "apprentice")
+PRESETS = ("auto", "none")
 EXPERT_PEERS: dict[str, tuple[str, ...]] = {
     "stable-baselines3": ("auto", "ppo", "a2c", "trpo", "dqn", "sac", "td3", "crossq")
 }
@@ -81,6 +84,8 @@ def _check_expert(suite: Suite, where: str) -> None:
         given = suite.settings_for(name)
         try:
             _expert_budget(given, None, 1)
+            if given.get("preset", "auto") not in PRESETS:
+                raise UserError(f"preset {given['preset']!r}: give {' or '.join(PRESETS)}")
             if given.get("peer_settings", "rl-zoo") not in PEER_SETTINGS:
                 raise UserError(
                     f"peer_settings {given['peer_settings']!r}: give {' or '.join(PEER_SETTINGS)}"
@@ -207,7 +212,7 @@ def _cell_learner(cell: Cell) -> tuple[Any, Any]:
     return new_learner(
         str(cell.params["task"]),
         None if learner == "auto" else str(learner),
-        "auto",
+        str(cell.settings.get("preset", "auto")),
         tuple(cell.settings.get("set", ())),
         int(cell.params["seed"]),
     )
@@ -323,6 +328,7 @@ def _run_expert(suite: Suite, cell: Cell, shared: Any) -> dict[str, Any]:
                 algo=None if learner == "auto" else str(learner),
                 steps=cell.settings.get("steps"),
                 seed=int(cell.params["seed"]),
+                preset=str(cell.settings.get("preset", "auto")),
                 overrides=tuple(cell.settings.get("set", ())),
             ),
             Path(tmp) / "run",
