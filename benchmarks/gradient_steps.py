@@ -8,7 +8,7 @@ step). It prints the machine's own limit too: the rate of a 256x256x256 float32 
 and the floor that puts under a SAC step. The figures behind SAC's thread choice and the
 gradient-step table of docs/benchmarks/continuous-control.md.
 
-    pip install -e ".[bench]" && python benchmarks/gradient_steps.py   # about 8 minutes on 2 cores
+    pip install -e ".[bench]" && python benchmarks/gradient_steps.py   # a few minutes on 2 cores
 
 Prints the table and writes ``--out`` (JSON).
 """
