@@ -173,6 +173,10 @@ def safe_algo(action_space: Any) -> str:
     return "ppo"
 
 
+PRESET_CHOICES = ("auto", "none")
+"""What ``--preset`` takes: the task's tuned settings (or the safe default), or the safe default."""
+
+
 def resolve(
     env_id: str,
     algo: str | None,
@@ -191,7 +195,7 @@ def resolve(
         action_space: the task's single action space (for the safe default's learner).
         horizon: the task's ``max_episode_steps`` (None when it has none).
     """
-    if preset not in ("auto", "none"):
+    if preset not in PRESET_CHOICES:
         raise UserError(f"--preset {preset!r}: give auto (the task's tuned settings) or none")
     known = {} if preset == "none" else presets_for(env_id)
     if algo is None and known:

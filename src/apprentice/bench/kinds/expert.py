@@ -59,7 +59,6 @@ EXPERT_SETTINGS = {
     "for the task, the default) or 'apprentice' (the apprentice cell's config, translated)",
 }
 PEER_SETTINGS = ("rl-zoo", "apprentice")
-PRESETS = ("auto", "none")
 EXPERT_PEERS: dict[str, tuple[str, ...]] = {
     "stable-baselines3": ("auto", "ppo", "a2c", "trpo", "dqn", "sac", "td3", "crossq")
 }
@@ -71,6 +70,7 @@ task's preset learner). stable-baselines3 has no ACKTR."""
 def _check_expert(suite: Suite, where: str) -> None:
     import apprentice.runs  # noqa: F401  (registers every algorithm)
     from apprentice import registry
+    from apprentice.rl.presets import PRESET_CHOICES
 
     check_measuring(suite, where)
     check_tasks(suite.grid["task"] + suite.quick.get("task", ()), where)
@@ -84,8 +84,8 @@ def _check_expert(suite: Suite, where: str) -> None:
         given = suite.settings_for(name)
         try:
             _expert_budget(given, None, 1)
-            if given.get("preset", "auto") not in PRESETS:
-                raise UserError(f"preset {given['preset']!r}: give {' or '.join(PRESETS)}")
+            if given.get("preset", "auto") not in PRESET_CHOICES:
+                raise UserError(f"preset {given['preset']!r}: give {' or '.join(PRESET_CHOICES)}")
             if given.get("peer_settings", "rl-zoo") not in PEER_SETTINGS:
                 raise UserError(
                     f"peer_settings {given['peer_settings']!r}: give {' or '.join(PEER_SETTINGS)}"
