@@ -101,8 +101,10 @@ def _fit(
     """The example's run, as ``apprentice train`` makes it, and the calls it made to its
     expert and to its learner's callback; stopped at call ``stop_at``, if given."""
     example = algorithm.example
-    assert example.expert is not None, f"{algorithm.name}'s example names no expert"
-    demos = _demos(example.env, example.expert, example.demos, example.features)
+    if algorithm.takes_demos:
+        assert example.expert is not None, f"{algorithm.name}'s example names no expert"
+    # an algorithm that takes no demonstrations is checked on transitions of a random policy
+    demos = _demos(example.env, example.expert or "random", example.demos, example.features)
     meta = demos.metadata
     config = settings(algorithm, list(example.settings))
     learner = build_learner(
@@ -113,7 +115,9 @@ def _fit(
         observation_space=meta.observation_space,
         action_space=meta.action_space,
     )
-    expert = resolve_expert(example.expert, meta.observation_space, meta.action_space, seed=seed)
+    expert = resolve_expert(
+        example.expert or "random", meta.observation_space, meta.action_space, seed=seed
+    )
     calls = [0]
 
     def count() -> None:
@@ -133,11 +137,11 @@ def _fit(
         config,
         Task(
             env_id=example.env,
-            demos=demos,
+            demos=demos if algorithm.takes_demos else None,
             seed=seed,
             expert=expert,
             learner=learner,
-            steps=example.steps or algorithm.learner_steps,
+            steps=example.steps or algorithm.steps(example.env, learner),
             folder=folder,
             callback=lambda lrn, metrics: count(),
             progress=False,

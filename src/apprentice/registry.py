@@ -55,8 +55,8 @@ class Task:
 
     env_id: str
     """The environment to learn in (its spaces match the demonstrations')."""
-    demos: Dataset
-    """The demonstrations."""
+    demos: Dataset | None = None
+    """The demonstrations (None for an algorithm registered ``takes_demos=False``)."""
     env_kwargs: Mapping[str, Any] = field(default_factory=dict)
     """Keyword arguments of the environment (``--env-set``; the pursuit game's opponent, say)."""
     seed: int
@@ -77,6 +77,12 @@ class Task:
     Algorithms without a learner ignore it."""
     progress: bool = True
     """Show progress bars."""
+
+    def demonstrations(self) -> Dataset:
+        """The demonstrations, which every algorithm registered ``takes_demos`` is handed."""
+        if self.demos is None:
+            raise UserError(f"learning in {self.env_id} needs demonstrations; none were given")
+        return self.demos
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -129,7 +135,8 @@ class Example:
     settings: tuple[str, ...] = ()
     """``FIELD=VALUE`` items (``learner.FIELD=VALUE`` for the RL learner in the loop)."""
     expert: str | None = None
-    """Imitation and reward learners: who demonstrates (``scripted:NAME``)."""
+    """Imitation and reward learners: who demonstrates (``scripted:NAME``); None for one that
+    takes no demonstrations."""
     demos: int = 2
     """Episodes demonstrated."""
     features: str | None = None
@@ -143,6 +150,8 @@ class Example:
             return (
                 f"apprentice expert train {self.env} --algo {algo}{steps}{sets} --out runs/{algo}"
             )
+        if self.expert is None:  # an algorithm that learns without demonstrations
+            return f"apprentice train {algo} {self.env}{steps}{sets} --out runs/{algo}"
         feats = "" if self.features is None else f" --features {self.features}"
         return (
             f"apprentice demos collect {self.expert} {self.env} --episodes {self.demos}{feats} "
@@ -163,8 +172,9 @@ class Algorithm:
     make: Callable[..., Any]
     """A learner: its :class:`~apprentice.rl.learner.Learner` class, ``make(config, seed=)``.
     Imitation and reward learners: ``make(config, task) -> Trained``."""
-    check: Callable[[Any, str, Dataset, Mapping[str, Any]], None] | None = None
-    """``check(config, env_id, demos, env_kwargs)``: what the run would trip on later (the env
+    check: Callable[[Any, str, Any, Mapping[str, Any]], None] | None = None
+    """``check(config, env_id, demos, env_kwargs)`` (``demos`` None for an algorithm that takes
+    none): what the run would trip on later (the env
     made with ``env_kwargs`` lacks known dynamics, the demonstrations lack features, ...), raised
     before anything is written."""
     needs_expert: bool = False
@@ -174,13 +184,17 @@ class Algorithm:
     builds (so that ``--set learner.FIELD=V`` can change it) and hands over in ``task.learner``,
     or None where it drives none on a task of these spaces (apprenticeship learning plans a grid
     world exactly; ``learner.*`` settings are then refused); None: it drives none."""
-    learner_steps: int | None = None
-    """Default env steps of that learner (``--steps``); None with a ``learner``: the algorithm
+    learner_steps: int | Callable[[str, Learner], int] | None = None
+    """Default env steps of that learner (``--steps``), or ``steps(env_id, learner)`` where they
+    follow the task (its preset's budget); None with a ``learner``: the algorithm
     trains fresh learners of its config for env steps its own config sets (apprenticeship
     learning's ``rl_steps`` per RL step), so its runs take no ``--steps``, ``--time`` or
     ``--target``."""
     resumable: bool = False
     """It saves rounds into ``task.folder`` and continues them (``--resume``)."""
+    takes_demos: bool = True
+    """It learns from demonstrations (``--demos``); False: from something else (preferences
+    asked about its own learner's behaviour)."""
     on_policy: bool = False
     """Learners only: trains from its own latest rollouts, so adversarial imitation can drive
     it through ``reward_fn`` (PPO, TRPO, A2C, ACKTR)."""
@@ -201,6 +215,12 @@ class Algorithm:
         kind: Kind = self.config.kind
         return kind
 
+    def steps(self, env_id: str, learner: Learner | None) -> int | None:
+        """Default env steps of the RL learner in the loop on ``env_id`` (None: it has none)."""
+        if callable(self.learner_steps):
+            return None if learner is None else self.learner_steps(env_id, learner)
+        return self.learner_steps
+
 
 _ALGORITHMS: dict[str, Algorithm] = {}
 
@@ -210,11 +230,12 @@ def register(
     *,
     make: Callable[..., Any],
     summary: str,
-    check: Callable[[Any, str, Dataset, Mapping[str, Any]], None] | None = None,
+    check: Callable[[Any, str, Any, Mapping[str, Any]], None] | None = None,
     needs_expert: bool = False,
     learner: Callable[[Any, int, Any, Any], Learner | None] | None = None,
-    learner_steps: int | None = None,
+    learner_steps: int | Callable[[str, Learner], int] | None = None,
     resumable: bool = False,
+    takes_demos: bool = True,
     on_policy: bool = False,
     presets: Mapping[str, tuple[str, ...]] | None = None,
     example: Example,
@@ -242,6 +263,7 @@ def register(
         learner=learner,
         learner_steps=learner_steps,
         resumable=resumable,
+        takes_demos=takes_demos,
         on_policy=on_policy,
         presets=dict(presets or {}),
         example=example,

@@ -61,13 +61,6 @@ def _parameters(algorithm: Algorithm) -> list[inspect.Parameter]:
             Annotated[Path, typer.Option(help="Run folder: policy/, runs/, train.json, ...")],
         ),
         _option(
-            "demos",
-            Annotated[
-                str | None, typer.Option(help="Dataset folder or Minari id of the demonstrations.")
-            ],
-            None,
-        ),
-        _option(
             "expert",
             Annotated[
                 str | None,
@@ -79,10 +72,28 @@ def _parameters(algorithm: Algorithm) -> list[inspect.Parameter]:
                     )
                     if algorithm.needs_expert
                     else "Policy or run folder or scripted:NAME that sets the normalized score "
-                    "(default: the dataset's expert, when it is one here)."
+                    + (
+                        "(default: the dataset's expert, when it is one here)."
+                        if algorithm.takes_demos
+                        else "(default: none, and no normalized score)."
+                    )
                 ),
             ],
             None,
+        ),
+        *(
+            [
+                _option(
+                    "demos",
+                    Annotated[
+                        str | None,
+                        typer.Option(help="Dataset folder or Minari id of the demonstrations."),
+                    ],
+                    None,
+                )
+            ]
+            if algorithm.takes_demos
+            else []
         ),
         _option("set_", Overrides, None),
         _option("env_set", EnvOptions, None),
@@ -111,8 +122,13 @@ def _parameters(algorithm: Algorithm) -> list[inspect.Parameter]:
         help_ = "Continue the interrupted run in --out after its last finished round."
         params.append(_option("resume", Annotated[bool, typer.Option(help=help_)], False))
     if algorithm.learner_steps is not None:
+        default = (
+            "the task's preset budget for its learner"
+            if callable(algorithm.learner_steps)
+            else algorithm.learner_steps
+        )
         help_ = (
-            f"Env steps of the RL learner in the loop \\[default: {algorithm.learner_steps}]; "
+            f"Env steps of the RL learner in the loop \\[default: {default}]; "
             "set it with --set learner.FIELD=V."
         )
         params.append(
@@ -133,7 +149,7 @@ def _command(algorithm: Algorithm) -> Any:
         args = ImitationArgs(
             algo=algorithm.name,
             env=options["env"],
-            demos=options["demos"],
+            demos=options.get("demos"),
             expert=options["expert"],
             overrides=tuple(options["set_"] or ()),
             preset=options.get("preset"),

@@ -402,14 +402,14 @@ def _trainer(cls: type[Adversarial]) -> Callable[[AdversarialConfig, Task], Trai
     """
 
     def train(config: AdversarialConfig, task: Task) -> Trained:
-        obs_space = task.demos.metadata.observation_space
+        obs_space = task.demonstrations().metadata.observation_space
         learner = task.learner or build_generator(config, task.seed, obs_space)
         log_dir = None if task.log is None or task.log.log_dir is None else str(task.log.log_dir)
         env = make_vec(task.env_id, learner.config.n_envs, **task.env_kwargs)
         try:
             result = cls.train(
                 env,
-                task.demos,
+                task.demonstrations(),
                 task.steps or DEFAULT_STEPS,
                 config,
                 learner=learner,

@@ -466,9 +466,9 @@ def _pairs(data: Dataset | Transitions, policy: TorchPolicy) -> tuple[np.ndarray
 
 def train(config: BCConfig, task: Task) -> Trained:
     """The run contract's ``make``: clone the task's demonstrations."""
-    meta = task.demos.metadata
+    meta = task.demonstrations().metadata
     bc = BC(meta.observation_space, meta.action_space, config, seed=task.seed)
-    report = bc.fit(task.demos, log=task.log, progress=task.progress)
+    report = bc.fit(task.demonstrations(), log=task.log, progress=task.progress)
     return Trained(
         policy=bc.policy, figures={"bc": report.to_dict()}, headline=f"{report.epochs} epochs"
     )

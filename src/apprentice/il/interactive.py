@@ -377,7 +377,7 @@ def _trainer(
         try:
             result = run(
                 env,
-                task.demos,
+                task.demonstrations(),
                 task.expert,
                 config,
                 seed=task.seed,

@@ -577,17 +577,17 @@ def offpolicy_trainer(
     """The run contract's ``make(config, task)`` for ``cls``: resumable from ``task.folder``."""
 
     def train(config: OffPolicyImitationConfig, task: Task) -> Trained:
-        meta = task.demos.metadata
+        meta = task.demonstrations().metadata
         ckpt = None if task.folder is None else task.folder / CHECKPOINT
         resuming = ckpt is not None and (ckpt / "learner").is_dir()
         if resuming:
             assert ckpt is not None
-            run = cls.load(ckpt, task.demos, config, seed=task.seed)
+            run = cls.load(ckpt, task.demonstrations(), config, seed=task.seed)
         else:
             learner = task.learner or cls.build_learner(
                 config, task.seed, meta.observation_space, meta.action_space
             )
-            run = cls(task.demos, config, learner=learner, seed=task.seed)
+            run = cls(task.demonstrations(), config, learner=learner, seed=task.seed)
         log_dir = None if task.log is None or task.log.log_dir is None else str(task.log.log_dir)
         env = make_vec(task.env_id, run.learner.config.n_envs, **task.env_kwargs)
         last = [run.learner.env_steps]

@@ -11,6 +11,8 @@
   feature expectations, projection or max-margin; exact with known dynamics, sampled without.
 - :mod:`apprentice.irl.neat_irl`: NEAT-IRL (Budhraja & Oates 2016), state-value networks evolved
   by NEAT until their greedy policy matches the demonstrations; MDPs with known dynamics.
+- :mod:`apprentice.irl.preferences`: preference comparisons (Christiano et al. 2017), a reward
+  fitted to answers about pairs of the learner's own clips, no demonstrations.
 """
 
 from apprentice.irl.apprenticeship import (
@@ -37,6 +39,13 @@ from apprentice.irl.maxent import (
     optimal_value,
 )
 from apprentice.irl.neat_irl import NEATIRLConfig, NEATIRLResult, bellman_reward, neat_irl
+from apprentice.irl.preferences import (
+    PreferenceComparisons,
+    PreferencesConfig,
+    PreferencesResult,
+    SyntheticPreferences,
+    preferences,
+)
 
 __all__ = [
     "GCL",
@@ -51,6 +60,10 @@ __all__ = [
     "MaxEntResult",
     "NEATIRLConfig",
     "NEATIRLResult",
+    "PreferenceComparisons",
+    "PreferencesConfig",
+    "PreferencesResult",
+    "SyntheticPreferences",
     "apprenticeship",
     "bellman_reward",
     "empirical_feature_expectations",
@@ -62,5 +75,6 @@ __all__ = [
     "maxent_irl",
     "neat_irl",
     "optimal_value",
+    "preferences",
     "stationary_mixture",
 ]

@@ -1006,7 +1006,7 @@ def train(config: ApprenticeshipConfig, task: Task) -> Trained:
         given = None  # the defaults: what apprenticeship builds when given none
     res = apprenticeship(
         task.env_id,
-        task.demos,
+        task.demonstrations(),
         config,
         learner=given,
         env_kwargs=task.env_kwargs,

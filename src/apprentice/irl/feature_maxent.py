@@ -359,7 +359,7 @@ def train(config: FeatureMaxEntConfig, task: Task) -> Trained:
     """The run contract's ``make``: feature MaxEnt IRL in the task's env, with its settings."""
     fm = feature_maxent(
         task.env_id,
-        task.demos,
+        task.demonstrations(),
         config,
         learner=task.learner,
         env_kwargs=task.env_kwargs,

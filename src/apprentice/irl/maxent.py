@@ -321,7 +321,7 @@ def check_known_dynamics(
 def train(config: MaxEntConfig, task: Task) -> Trained:
     """The run contract's ``make``: MaxEnt IRL on the task's world, EVD when its reward is known."""
     mdp = mdp_of(task.env_id, **task.env_kwargs)
-    result = maxent_irl(mdp, task.demos, config, seed=task.seed, progress=task.progress)
+    result = maxent_irl(mdp, task.demonstrations(), config, seed=task.seed, progress=task.progress)
     iterations = len(result.history)
     figures: dict[str, Any] = {"iterations": iterations, "train_s": result.train_s}
     headline, curve = f"{iterations} iterations", None

@@ -625,7 +625,7 @@ def neat_irl(
 def train(config: NEATIRLConfig, task: Task) -> Trained:
     """The run contract's ``make``: NEAT-IRL on the task's world."""
     mdp = mdp_of(task.env_id, **task.env_kwargs)
-    found = neat_irl(mdp, task.demos, config, seed=task.seed, progress=task.progress)
+    found = neat_irl(mdp, task.demonstrations(), config, seed=task.seed, progress=task.progress)
     figures: dict[str, Any] = {
         "generations": int(found.generations),
         "fitness": float(found.fitness),

@@ -20,6 +20,7 @@ import torch
 from apprentice.errors import DataError, UserError
 from apprentice.rewards.discriminator import REWARD_FORMS, Discriminator, reward_from_logits
 from apprentice.rewards.features import LinearFeatureReward
+from apprentice.rewards.preference import EnsembleReward, load_ensemble
 from apprentice.rewards.state import LinearReward, TableReward, load_state_reward
 from apprentice.saved import CONFIG_FILE, load_weights, read_model, write_model
 from apprentice.spaces import space_from_json, space_to_json
@@ -86,17 +87,23 @@ class LearnedReward:
         return write_model(Path(path), config, net.state_dict(), overwrite=overwrite, noun="reward")
 
 
-RewardModel = LearnedReward | TableReward | LinearReward | LinearFeatureReward
+RewardModel = LearnedReward | EnsembleReward | TableReward | LinearReward | LinearFeatureReward
 """Any reward :func:`load_reward` returns."""
 
 
 def load_reward(path: str | os.PathLike[str]) -> RewardModel:
     """Load the reward/ folder of a gail, airl or IRL run (any reward model's ``save``)."""
     folder = Path(path)
-    hint = "give the reward/ folder of a gail, airl or IRL run"
+    hint = "give the reward/ folder of a gail, airl, preferences or IRL run"
     config, tensors = read_model(folder, noun="reward", hint=hint)
     file = folder / CONFIG_FILE
-    kinds = (KIND, TableReward.kind, LinearReward.kind, LinearFeatureReward.kind)
+    kinds = (
+        KIND,
+        EnsembleReward.kind,
+        TableReward.kind,
+        LinearReward.kind,
+        LinearFeatureReward.kind,
+    )
     if config["kind"] not in kinds:
         raise UserError(f"{file}: holds a {config['kind']!r}, not a learned reward; {hint}")
     try:
@@ -108,6 +115,13 @@ def load_reward(path: str | os.PathLike[str]) -> RewardModel:
                 space_from_json(config["action_space"], f"{file}, action_space"),
                 names=tuple(config.get("names", ())),
                 source=str(config.get("source", "")),
+            )
+        if config["kind"] == EnsembleReward.kind:
+            return load_ensemble(
+                config,
+                tensors,
+                space_from_json(config["observation_space"], f"{file}, observation_space"),
+                space_from_json(config["action_space"], f"{file}, action_space"),
             )
         if config["kind"] != KIND:
             return load_state_reward(

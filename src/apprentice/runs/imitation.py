@@ -188,27 +188,37 @@ def train_imitation(
         if demos is not None and Path(demos).exists():  # absolute: --resume works from anywhere
             demos = str(Path(demos).resolve())
         args = dataclasses.replace(args, demos=demos, seed=args.seed or 0)
-    if args.demos is None:
+    if algorithm.takes_demos and args.demos is None:
         raise UserError("--demos is required: the dataset of demonstrations to learn from")
-    if args.env is None:
+    if not algorithm.takes_demos and args.demos is not None:
         raise UserError(
-            f"give the environment id, e.g. `apprentice train {args.algo} CartPole-v1 --demos ...`"
+            f"--demos: {algorithm.name} learns from comparisons of its own learner's behaviour, "
+            "not from demonstrations; drop --demos"
+        )
+    if args.env is None:
+        demos_option = " --demos ..." if algorithm.takes_demos else ""
+        raise UserError(
+            f"give the environment id, e.g. `apprentice train {args.algo} CartPole-v1{demos_option}`"
         )
     env_id, seed = args.env, int(args.seed or 0)
     eval_episodes = args.eval_episodes or EVAL_EPISODES
     config = settings(algorithm, args.overrides, args.preset)
-    dataset = load_dataset(args.demos)
-    meta = dataset.metadata
-    check_env_id(
-        env_id,
-        meta.observation_space,
-        meta.action_space,
-        f"{env_id} does not match the demonstrations",
-        **args.env_kwargs,
-    )
+    dataset = None if args.demos is None else load_dataset(args.demos)
+    if dataset is None:
+        with make(env_id, **args.env_kwargs) as probe:
+            obs_space, act_space = probe.observation_space, probe.action_space
+    else:
+        obs_space, act_space = dataset.metadata.observation_space, dataset.metadata.action_space
+        check_env_id(
+            env_id,
+            obs_space,
+            act_space,
+            f"{env_id} does not match the demonstrations",
+            **args.env_kwargs,
+        )
     if algorithm.check is not None:
         algorithm.check(config, env_id, dataset, args.env_kwargs)
-    spec, labeler, scorer = _experts(algorithm, args.expert, dataset, seed)
+    spec, labeler, scorer = _experts(algorithm, args.expert, dataset, (obs_space, act_space), seed)
     if isinstance(labeler, KeyboardExpert):
         if getattr(config, "n_envs", 1) != 1:
             config = dataclasses.replace(config, n_envs=1)  # a person labels one game at a time
@@ -226,13 +236,13 @@ def train_imitation(
         config,
         args.overrides,
         seed=seed,
-        observation_space=meta.observation_space,
-        action_space=meta.action_space,
+        observation_space=obs_space,
+        action_space=act_space,
         preset=args.preset,
     )
     eval_env = make_vec(env_id, min(8, eval_episodes), **args.env_kwargs)
     log_dir = folder.log_dir(algorithm.name)
-    steps = args.steps or algorithm.learner_steps
+    steps = args.steps or algorithm.steps(env_id, learner)
     watch = None
     if learner is not None and steps is not None:
         watch = Watch(budget or Budget(), learner.env_steps + steps, eval_env, seed=seed + 2)
@@ -276,12 +286,13 @@ def train_imitation(
         env_steps=trained.env_steps,
         train_s=train_s,
         eval=evaluation,
-        headline=f"{dataset.n_steps} demonstrated steps, {trained.headline}"
+        headline=("" if dataset is None else f"{dataset.n_steps} demonstrated steps, ")
+        + trained.headline
         + ("" if watch is None else stop_text(watch)),
         policy=str(folder.path / "policy"),
         reward=None if trained.reward is None else str(folder.path / "reward"),
         figures={**trained.figures, **({} if watch is None else watch.figures())},
-        demos={"path": str(args.demos), **dataset.fingerprint()},
+        demos=None if dataset is None else {"path": str(args.demos), **dataset.fingerprint()},
         expert=spec,
         log_dir=str(log_dir),
         start_eval=start_eval,
@@ -320,7 +331,11 @@ def _resumed(algorithm: Algorithm, folder: RunFolder, given: ImitationArgs) -> I
 
 
 def _experts(
-    algorithm: Algorithm, given: str | None, dataset: Dataset, seed: int
+    algorithm: Algorithm,
+    given: str | None,
+    dataset: Dataset | None,
+    spaces: tuple[Any, Any],
+    seed: int,
 ) -> tuple[str | None, Policy | None, Policy | None]:
     """``(spec, labeler, scorer)``: the expert named, the one that labels, the one to score by.
 
@@ -328,9 +343,7 @@ def _experts(
     dataset's, and an error without either); the scorer sets the normalized score (``--expert``,
     else the dataset's expert when it resolves here; never a person at the keyboard).
     """
-    meta = dataset.metadata
-    spaces = (meta.observation_space, meta.action_space)
-    spec = given or meta.expert
+    spec = given or (None if dataset is None else dataset.metadata.expert)
     if algorithm.needs_expert:
         if not spec:
             raise UserError(

@@ -321,7 +321,7 @@ def _run_imitation(suite: Suite, cell: Cell, shared: Any) -> dict[str, Any]:
             seed=seed,
             expert=expert,
             learner=learner,
-            steps=given.get("steps") or algorithm.learner_steps,
+            steps=given.get("steps") or algorithm.steps(task, learner),
             progress=False,
             callback=curve,
             folder=folder,

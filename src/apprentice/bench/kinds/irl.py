@@ -187,10 +187,12 @@ def _run_irl(suite: Suite, cell: Cell, shared: Any) -> dict[str, Any]:
         env_kwargs=kwargs,
         demos=demos,
         seed=seed,
-        learner=cell_learner(
-            algorithm, config, items, (meta.observation_space, meta.action_space), seed
+        learner=(
+            learner := cell_learner(
+                algorithm, config, items, (meta.observation_space, meta.action_space), seed
+            )
         ),
-        steps=algorithm.learner_steps,
+        steps=algorithm.steps(env_id, learner),
         progress=False,
     )
     trained, train_s = fit(algorithm, config, task)
