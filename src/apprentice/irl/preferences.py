@@ -25,6 +25,7 @@ every round the run saves a checkpoint, and ``--resume`` continues after the las
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import json
 import time
@@ -279,7 +280,7 @@ class PreferenceComparisons:
         cfg, n = self.config, self.schedule[self.round]
         env = make_vec(self.env_id, 1, **self.env_kwargs)
         try:
-            policy = self.learner.policy.copy()  # type: ignore[attr-defined]
+            policy = copy.deepcopy(self.learner.policy)  # its sampling stream stays the learner's
             trajectories = collect(
                 policy,
                 env,
