@@ -14,6 +14,8 @@ import numpy as np
 import pytest
 from safetensors.torch import load_file
 
+import apprentice.runs  # noqa: F401  (registers every algorithm)
+from apprentice import registry
 from cli_helpers import Completed, assert_user_error, collect, ok, read_json, run_cli
 
 BC_BUDGET = ("--set", "epochs=5", "--eval-episodes", "2", "-q")
@@ -62,12 +64,10 @@ def _panel(text: str, title: str) -> list[str]:
 
 def test_train_help_lists_commands_by_kind(tmp_path: Path) -> None:
     proc = ok(run_cli("train", "--help", cwd=tmp_path))
-    assert _panel(proc.stdout, "Imitation") == [
-        *("airl", "bc", "dac", "dagger", "gail", "iq-learn", "smile", "sqil")
-    ]
-    assert _panel(proc.stdout, "Reward learning") == [
-        *("apprenticeship", "deep-maxent", "feature-maxent", "gcl", "maxent", "neat-irl")
-    ]
+    assert _panel(proc.stdout, "Imitation") == registry.names("imitation")
+    assert _panel(proc.stdout, "Reward learning") == registry.names("reward")
+    assert {"bc", "gail", "dac"} <= set(registry.names("imitation"))
+    assert {"maxent", "preferences"} <= set(registry.names("reward"))
     assert _panel(proc.stdout, "Commands") == ["config"]
 
 
@@ -420,7 +420,7 @@ USER_ERRORS = {
     "steps on bc": (["bc", "CartPole-v1", "--demos", "DEMOS", "--steps", "5"], ["--steps"]),
     "learner field on bc": (
         ["bc", "CartPole-v1", "--demos", "DEMOS", "--set", "learner.n_envs=2"],
-        ["learner", "airl, apprenticeship, dac, feature-maxent, gail, gcl, iq-learn and sqil"],
+        ["learner", "airl, apprenticeship, dac, feature-maxent, gail, gcl, iq-learn, preferences"],
     ),
     "unknown learner field": (
         ["gail", "CartPole-v1", "--demos", "DEMOS", "--set", "learner.nosuch=2"],

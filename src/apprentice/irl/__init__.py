@@ -13,6 +13,8 @@
   by NEAT until their greedy policy matches the demonstrations; MDPs with known dynamics.
 - :mod:`apprentice.irl.preferences`: preference comparisons (Christiano et al. 2017), a reward
   fitted to answers about pairs of the learner's own clips, no demonstrations.
+- :mod:`apprentice.irl.trex`: T-REX (Brown et al. 2019) and D-REX (Brown et al. 2020), a reward
+  from ranked (or noise-ranked) demonstrations that can explain better than the best of them.
 """
 
 from apprentice.irl.apprenticeship import (
@@ -46,11 +48,13 @@ from apprentice.irl.preferences import (
     SyntheticPreferences,
     preferences,
 )
+from apprentice.irl.trex import DREXConfig, TREXConfig, TREXResult, drex, trex
 
 __all__ = [
     "GCL",
     "ApprenticeshipConfig",
     "ApprenticeshipResult",
+    "DREXConfig",
     "DeepMaxEntConfig",
     "EpisodeMixture",
     "FeatureMaxEntConfig",
@@ -64,8 +68,11 @@ __all__ = [
     "PreferencesConfig",
     "PreferencesResult",
     "SyntheticPreferences",
+    "TREXConfig",
+    "TREXResult",
     "apprenticeship",
     "bellman_reward",
+    "drex",
     "empirical_feature_expectations",
     "expected_value_difference",
     "feature_maxent",
@@ -77,4 +84,5 @@ __all__ = [
     "optimal_value",
     "preferences",
     "stationary_mixture",
+    "trex",
 ]

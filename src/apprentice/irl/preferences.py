@@ -176,10 +176,12 @@ class SyntheticPreferences:
         return np.where(flip, 1.0 - labels, labels)
 
 
-def build_learner(
-    config: PreferencesConfig, seed: int, observation_space: Any, action_space: Any
-) -> Learner:
-    """The learner ``config.learner`` names (auto: SAC for bounded boxes, else PPO), its defaults."""
+def build_learner(config: Any, seed: int, observation_space: Any, action_space: Any) -> Learner:
+    """The learner ``config.learner`` names (auto: SAC for bounded boxes, else PPO), its defaults.
+
+    The RL learner of every reward learner here that trains one on the reward it learns
+    (preferences, T-REX, D-REX).
+    """
     name = safe_algo(action_space) if config.learner == "auto" else config.learner
     cls = registry.learner(name)
     return cls(cls.config_class(), seed=seed)

@@ -184,6 +184,43 @@ class RandomPolicy(Policy):
 register_kind("random", lambda config, tensors, obs, act: RandomPolicy(obs, act))
 
 
+class NoisyPolicy(Policy):
+    """``policy``'s action, replaced by a uniformly random one with probability ``epsilon``.
+
+    D-REX's noise injection (Brown et al. 2020): the more noise, the worse the demonstrator,
+    which ranks its episodes without a reward. It has no saved form (``policy``'s is the one).
+
+    Args:
+        policy: the policy made noisy.
+        epsilon: probability, per step and env copy, of a random action.
+        seed: seeds the coin and the random actions.
+    """
+
+    def __init__(self, policy: Policy, epsilon: float, *, seed: int | None = None) -> None:
+        if not 0.0 <= epsilon <= 1.0:
+            raise UserError(f"NoisyPolicy: epsilon must be in [0, 1], got {epsilon}")
+        super().__init__(policy.observation_space, policy.action_space)
+        self.policy, self.epsilon = policy, float(epsilon)
+        self._random = RandomPolicy(policy.observation_space, policy.action_space, seed)
+        self._rng = np.random.default_rng(seed)
+
+    def seed(self, seed: int | None) -> None:
+        """Reseed the coin, the random actions and the wrapped policy's sampling."""
+        self._rng = np.random.default_rng(seed)
+        self._random.seed(None if seed is None else seed + 1)
+        if hasattr(self.policy, "seed"):
+            self.policy.seed(seed)
+
+    def act(self, obs: np.ndarray, *, deterministic: bool = False) -> np.ndarray:
+        """The wrapped policy's actions, each replaced by a random one with probability epsilon."""
+        actions = np.asarray(self.policy.act(obs, deterministic=deterministic))
+        noisy = self._rng.random(len(actions)) < self.epsilon
+        if noisy.any():
+            actions = actions.copy()
+            actions[noisy] = self._random.act(np.asarray(obs)[noisy])
+        return actions
+
+
 class FunctionPolicy(Policy):
     """A policy from a plain Python function: ``fn(obs_batch) -> action_batch``.
 
