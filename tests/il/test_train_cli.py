@@ -420,7 +420,7 @@ USER_ERRORS = {
     "steps on bc": (["bc", "CartPole-v1", "--demos", "DEMOS", "--steps", "5"], ["--steps"]),
     "learner field on bc": (
         ["bc", "CartPole-v1", "--demos", "DEMOS", "--set", "learner.n_envs=2"],
-        ["learner", "airl, apprenticeship, dac, feature-maxent, gail, gcl, iq-learn, preferences"],
+        ["learner", ", ".join(sorted(a.name for a in registry.algorithms() if a.learner)[:-1])],
     ),
     "unknown learner field": (
         ["gail", "CartPole-v1", "--demos", "DEMOS", "--set", "learner.nosuch=2"],
