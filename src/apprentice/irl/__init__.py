@@ -13,6 +13,8 @@
   by NEAT until their greedy policy matches the demonstrations; MDPs with known dynamics.
 - :mod:`apprentice.irl.preferences`: preference comparisons (Christiano et al. 2017), a reward
   fitted to answers about pairs of the learner's own clips, no demonstrations.
+- :mod:`apprentice.irl.density`: the density reward (imitation's density baseline), the
+  demonstrations' kernel density as the reward of an RL learner.
 - :mod:`apprentice.irl.trex`: T-REX (Brown et al. 2019) and D-REX (Brown et al. 2020), a reward
   from ranked (or noise-ranked) demonstrations that can explain better than the best of them.
 """
@@ -25,6 +27,7 @@ from apprentice.irl.apprenticeship import (
     empirical_feature_expectations,
     stationary_mixture,
 )
+from apprentice.irl.density import DensityConfig, DensityResult, density, density_reward
 from apprentice.irl.feature_maxent import (
     FeatureMaxEntConfig,
     FeatureMaxEntResult,
@@ -56,6 +59,8 @@ __all__ = [
     "ApprenticeshipResult",
     "DREXConfig",
     "DeepMaxEntConfig",
+    "DensityConfig",
+    "DensityResult",
     "EpisodeMixture",
     "FeatureMaxEntConfig",
     "FeatureMaxEntResult",
@@ -72,6 +77,8 @@ __all__ = [
     "TREXResult",
     "apprenticeship",
     "bellman_reward",
+    "density",
+    "density_reward",
     "drex",
     "empirical_feature_expectations",
     "expected_value_difference",

@@ -43,6 +43,7 @@ from apprentice.config import check_fields
 from apprentice.data.rollout import collect
 from apprentice.envs import make_vec
 from apprentice.errors import UserError
+from apprentice.irl.on_reward import build_learner, default_steps
 from apprentice.nn.networks import check_network_fields
 from apprentice.nn.policy import Policy
 from apprentice.registry import Example, Kind, Task, Trained, register
@@ -55,7 +56,6 @@ from apprentice.rewards.preference import (
     sample_fragments,
 )
 from apprentice.rl.learner import Callback, Learner, load_learner
-from apprentice.rl.presets import resolve, safe_algo
 
 CHECKPOINT = "checkpoint"
 """The folder, inside a run's rounds folder, of the last finished round."""
@@ -174,29 +174,6 @@ class SyntheticPreferences:
         labels = np.where(a.returns > b.returns, 1.0, np.where(a.returns < b.returns, 0.0, 0.5))
         flip = (self.rng.random(len(labels)) < self.noise) & (labels != 0.5)
         return np.where(flip, 1.0 - labels, labels)
-
-
-def build_learner(config: Any, seed: int, observation_space: Any, action_space: Any) -> Learner:
-    """The learner ``config.learner`` names (auto: SAC for bounded boxes, else PPO), its defaults.
-
-    The RL learner of every reward learner here that trains one on the reward it learns
-    (preferences, T-REX, D-REX).
-    """
-    name = safe_algo(action_space) if config.learner == "auto" else config.learner
-    cls = registry.learner(name)
-    return cls(cls.config_class(), seed=seed)
-
-
-def default_steps(env_id: str, learner: Learner) -> int:
-    """Twice the env steps ``apprentice expert train`` gives this learner on ``env_id``.
-
-    A reward still being learned needs longer than the task's own.
-    """
-    try:
-        horizon = gym.spec(env_id).max_episode_steps
-    except gym.error.Error:
-        horizon = None
-    return 2 * resolve(env_id, learner.algo, "auto", action_space=None, horizon=horizon).steps
 
 
 @dataclass(frozen=True)

@@ -32,7 +32,7 @@ from apprentice.data.types import Trajectory
 from apprentice.envs import make_vec
 from apprentice.errors import UserError
 from apprentice.il.bc import BC, BCConfig, check_bc
-from apprentice.irl.preferences import build_learner, default_steps
+from apprentice.irl.on_reward import build_learner, default_steps, train_on_reward
 from apprentice.nn.networks import check_network_fields
 from apprentice.nn.policy import NoisyPolicy, Policy
 from apprentice.registry import Example, Kind, Task, Trained, register
@@ -354,37 +354,6 @@ class TREXResult:
     train_s: float
 
 
-def train_on_reward(
-    ensemble: RewardEnsemble,
-    env_id: str,
-    learner: Learner,
-    total_steps: int,
-    *,
-    env_kwargs: Mapping[str, Any] | None = None,
-    callback: Callback | None = None,
-    log_dir: str | None = None,
-    progress: bool = True,
-) -> Policy:
-    """Train ``learner`` on ``ensemble``'s reward for ``total_steps`` env steps."""
-
-    def reward(obs: Any, actions: Any, next_obs: Any, terminated: Any) -> torch.Tensor:
-        with torch.no_grad():
-            return ensemble.reward(obs, actions, next_obs)
-
-    env = make_vec(env_id, learner.config.n_envs, **dict(env_kwargs or {}))
-    try:
-        return learner.learn(
-            env,
-            total_steps,
-            reward_fn=reward,
-            callback=callback,
-            log_dir=log_dir,
-            progress=progress,
-        )
-    finally:
-        env.close()
-
-
 def trex(
     env_id: str,
     demos: Dataset,
@@ -413,7 +382,7 @@ def trex(
     )
     learner = learner or build_learner(config, seed, meta.observation_space, meta.action_space)
     policy = train_on_reward(
-        ensemble,
+        EnsembleReward(ensemble, source=config.algo),
         env_id,
         learner,
         total_steps,

@@ -18,6 +18,7 @@ import numpy as np
 import torch
 
 from apprentice.errors import DataError, UserError
+from apprentice.rewards.density import DensityReward, load_density
 from apprentice.rewards.discriminator import REWARD_FORMS, Discriminator, reward_from_logits
 from apprentice.rewards.features import LinearFeatureReward
 from apprentice.rewards.preference import EnsembleReward, load_ensemble
@@ -87,19 +88,27 @@ class LearnedReward:
         return write_model(Path(path), config, net.state_dict(), overwrite=overwrite, noun="reward")
 
 
-RewardModel = LearnedReward | EnsembleReward | TableReward | LinearReward | LinearFeatureReward
+RewardModel = (
+    LearnedReward
+    | EnsembleReward
+    | DensityReward
+    | TableReward
+    | LinearReward
+    | LinearFeatureReward
+)
 """Any reward :func:`load_reward` returns."""
 
 
 def load_reward(path: str | os.PathLike[str]) -> RewardModel:
     """Load the reward/ folder of a gail, airl or IRL run (any reward model's ``save``)."""
     folder = Path(path)
-    hint = "give the reward/ folder of a gail, airl, preferences or IRL run"
+    hint = "give the reward/ folder of a gail, airl, preferences, density or IRL run"
     config, tensors = read_model(folder, noun="reward", hint=hint)
     file = folder / CONFIG_FILE
     kinds = (
         KIND,
         EnsembleReward.kind,
+        DensityReward.kind,
         TableReward.kind,
         LinearReward.kind,
         LinearFeatureReward.kind,
@@ -115,6 +124,13 @@ def load_reward(path: str | os.PathLike[str]) -> RewardModel:
                 space_from_json(config["action_space"], f"{file}, action_space"),
                 names=tuple(config.get("names", ())),
                 source=str(config.get("source", "")),
+            )
+        if config["kind"] == DensityReward.kind:
+            return load_density(
+                config,
+                tensors,
+                space_from_json(config["observation_space"], f"{file}, observation_space"),
+                space_from_json(config["action_space"], f"{file}, action_space"),
             )
         if config["kind"] == EnsembleReward.kind:
             return load_ensemble(
