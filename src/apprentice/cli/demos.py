@@ -23,6 +23,7 @@ from apprentice.cli.common import (
 )
 from apprentice.data import check_dataset, export_npz, load_dataset
 from apprentice.data.curate import describe_dataset, import_file, keep_successful
+from apprentice.errors import UserError
 from apprentice.eval.report import table
 
 app = typer.Typer(
@@ -92,18 +93,63 @@ def collect(
 
 
 @app.command("check")
-def check(dataset: DatasetArg, json_out: JsonOut = None) -> None:
-    """Report every problem in a dataset; exit 2 if there is any."""
+def check(
+    dataset: DatasetArg,
+    report: Annotated[
+        bool,
+        typer.Option(
+            help="Also look at quality: outlier episodes (length, return, mean action), "
+            "near-constant or saturated actions, duplicate episodes, and how much of the "
+            "observation space the episodes cover against a random policy's play."
+        ),
+    ] = False,
+    plot: Annotated[
+        Path | None,
+        typer.Option(help="With --report: draw episode lengths, returns and coverage to this PNG."),
+    ] = None,
+    coverage: Annotated[
+        bool, typer.Option(help="With --report: measure coverage (plays a random policy).")
+    ] = True,
+    json_out: JsonOut = None,
+) -> None:
+    """Report every problem in a dataset (exit 2 if there is any); --report adds its quality."""
     check_json(json_out)
+    if plot is not None and not report:
+        raise UserError("--plot draws the --report; give --report too")
+    if plot is not None and plot.suffix.lower() != ".png":
+        raise UserError(f"--plot {plot}: give a .png file")
     problems = check_dataset(dataset)
-    write_json([vars(p) for p in problems], json_out)
-    if not problems:
+    if problems:
+        write_json([vars(p) for p in problems], json_out)
+        for problem in problems:
+            err_console.print(
+                f"{dataset}: {problem}", highlight=False, markup=False, soft_wrap=True
+            )
+        err_console.print(f"{dataset}: {len(problems)} problem(s)")
+        raise typer.Exit(2)
+    if not report:
+        write_json([], json_out)
         console.print(f"{dataset}: ok")
         return
-    for problem in problems:
-        err_console.print(f"{dataset}: {problem}", highlight=False, markup=False, soft_wrap=True)
-    err_console.print(f"{dataset}: {len(problems)} problem(s)")
-    raise typer.Exit(2)
+    from apprentice.data.diagnose import diagnose
+    from apprentice.data.diagnose import plot as draw
+
+    data = load_dataset(dataset)
+    found = diagnose(data, coverage=coverage)
+    write_json({"problems": [], **found.to_dict()}, json_out)
+    if found.clean:
+        console.print(
+            f"{dataset}: ok; {len(data)} episodes with no outliers, constant or saturated "
+            f"actions, or duplicates; {found.coverage_note}",
+            highlight=False,
+        )
+    else:
+        for finding in found.findings:
+            console.print(f"{dataset}: {finding}", highlight=False, markup=False, soft_wrap=True)
+        console.print(f"{dataset}: {found.coverage_note}", highlight=False, markup=False)
+        console.print(f"{dataset}: {len(found.findings)} finding(s) to look at")
+    if plot is not None:
+        console.print(f"plot: {draw(found, plot, f'dataset {dataset}')}")
 
 
 @app.command("info")
