@@ -16,9 +16,11 @@ the floor and 1.000 with it.
 The floor carries GAIL's ``positive`` bias towards long episodes. Where the expert finishes early
 (reaching MountainCar's flag), the learner gains nothing by finishing.
 
-The estimate is exact: every demonstrated point, batched on torch. scikit-learn's
-``KernelDensity`` (imitation's density baseline uses it) agrees to within 3.2e-5 in ``log p``
-(500 points, 6 dimensions, bandwidth 0.5).
+The estimate is exact: every demonstrated point, batched on torch, within 4e-14 of SciPy's
+brute-force logsumexp. scikit-learn's ``KernelDensity``, which imitation's density baseline uses,
+took 2.0x to 2.3x as long for a rollout of 1,024 transitions against 5,500 to 50,000 points. Its
+tree estimate also drifted where the density is low, by up to 21 in ``log p`` for 50,000 points
+in 17 dimensions (``python benchmarks/density_speed.py``).
 """
 
 from __future__ import annotations
