@@ -220,15 +220,15 @@ def _coverage(data: Dataset, seed: int) -> tuple[float | None, str, dict[str, np
     from apprentice.data.rollout import collect
     from apprentice.envs import make_vec
     from apprentice.errors import UserError
-    from apprentice.nn.policy import RandomPolicy
 
     try:
         env = make_vec(meta.env_id, 1)
     except (UserError, gym.error.Error, ImportError) as exc:  # an env this machine cannot make
         return None, f"coverage: not measured ({meta.env_id} cannot be made here: {exc})", {}
     try:
-        policy = RandomPolicy(env.single_observation_space, env.single_action_space, seed)
-        played = collect(policy, env, n_steps=data.n_steps, seed=seed)
+        played = collect(
+            _Uniform(env.single_action_space, seed), env, n_steps=data.n_steps, seed=seed
+        )
     finally:
         env.close()
     demo_obs = np.concatenate([t.obs for t in data]).astype(np.float64)
@@ -257,6 +257,17 @@ def _coverage(data: Dataset, seed: int) -> tuple[float | None, str, dict[str, np
         f"({ratio:.2f}x)"
     )
     return ratio, note, {"demos": proj_d, "random": proj_r}
+
+
+class _Uniform:
+    """Uniformly random actions from the action space (the data layer knows no policies)."""
+
+    def __init__(self, space: spaces.Space[Any], seed: int) -> None:
+        self.space = space
+        self.space.seed(seed)
+
+    def act(self, obs: np.ndarray, *, deterministic: bool = False) -> np.ndarray:
+        return np.stack([self.space.sample() for _ in range(len(obs))])
 
 
 def diagnose(data: Dataset, *, coverage: bool = True, seed: int = 0) -> Diagnosis:
