@@ -18,7 +18,7 @@ from typing import Any, ClassVar
 from apprentice.config import check_fields
 from apprentice.data.dataset import Dataset
 from apprentice.errors import UserError
-from apprentice.irl.on_reward import build_learner, default_steps, train_on_reward
+from apprentice.irl.on_reward import build_learner, default_steps, fit_on_task, train_on_reward
 from apprentice.nn.policy import Policy
 from apprentice.registry import Example, Kind, Task, Trained, register
 from apprentice.rewards.density import DensityReward, encode
@@ -126,24 +126,7 @@ def density(
 
 def _train(config: DensityConfig, task: Task) -> Trained:
     """The run contract's ``make(config, task)``."""
-    demos = task.demonstrations()
-    meta = demos.metadata
-    learner = task.learner or build_learner(
-        config, task.seed, meta.observation_space, meta.action_space
-    )
-    log_dir = None if task.log is None or task.log.log_dir is None else str(task.log.log_dir)
-    result = density(
-        task.env_id,
-        demos,
-        task.steps or default_steps(task.env_id, learner),
-        config,
-        learner=learner,
-        env_kwargs=task.env_kwargs,
-        seed=task.seed,
-        callback=task.callback,
-        log_dir=log_dir,
-        progress=task.progress,
-    )
+    result, learner = fit_on_task(density, config, task)
     return Trained(
         policy=result.policy,
         reward=result.reward,

@@ -38,16 +38,13 @@ import gymnasium as gym
 import numpy as np
 import torch
 
-from apprentice import registry
 from apprentice.config import check_fields
 from apprentice.data.rollout import collect
 from apprentice.envs import make_vec
 from apprentice.errors import UserError
-from apprentice.irl.on_reward import build_learner, default_steps
-from apprentice.nn.networks import check_network_fields
+from apprentice.irl.on_reward import RewardFitConfig, build_learner, default_steps
 from apprentice.nn.policy import Policy
 from apprentice.registry import Example, Kind, Task, Trained, register
-from apprentice.rewards.discriminator import INPUTS
 from apprentice.rewards.preference import (
     EnsembleReward,
     Fragments,
@@ -62,8 +59,12 @@ CHECKPOINT = "checkpoint"
 
 
 @dataclass(frozen=True, kw_only=True)
-class PreferencesConfig:
-    """Preference comparisons settings; the RL learner's own are its config (``learner.*``)."""
+class PreferencesConfig(RewardFitConfig):
+    """Preference comparisons settings.
+
+    The reward's are :class:`~apprentice.irl.on_reward.RewardFitConfig`'s; the RL learner's own
+    are its config (``learner.*``).
+    """
 
     algo: ClassVar[str] = "preferences"
     kind: ClassVar[Kind] = "reward"
@@ -78,66 +79,21 @@ class PreferencesConfig:
     initial_fraction: float = 0.2
     """Share of the comparisons asked about the untrained policy, before the learner starts."""
 
-    fragment_length: int = 50
-    """Steps per fragment."""
-
     noise: float = 0.0
     """Probability that a synthetic answer prefers the fragment with the lower return."""
 
-    ensemble: int = 3
-    """Rewards fitted side by side; their disagreement picks the pairs asked (1: random pairs)."""
-
     oversample: int = 5
-    """Candidate pairs drawn per pair asked, when the ensemble has more than one member."""
-
-    epochs: int = 3
-    """Passes over every answer so far, each time the reward is refitted."""
-
-    batch_size: int = 32
-    """Pairs per Adam step of the reward."""
-
-    learning_rate: float = 1e-3
-    """Adam step size of the reward."""
-
-    reads: str = "state-action"
-    """What the reward reads: state-action, transition (``(s, s')``) or state."""
-
-    hidden_sizes: tuple[int, ...] = (64, 64)
-    """Hidden widths of each reward network's MLP."""
-
-    activation: str = "tanh"
-    """Their activation."""
-
-    learner: str = "auto"
-    """The RL learner (``apprentice expert config --help`` lists them); auto: SAC for bounded
-    continuous actions, PPO for every other (the safe defaults of ``apprentice expert``)."""
+    """Candidate pairs drawn per pair asked, when the ensemble has more than one member; those
+    its members disagree on most are asked (one member: random pairs)."""
 
     def __post_init__(self) -> None:
+        super().__post_init__()
         name = type(self).__name__
-        check_network_fields(self)
         check_fields(
-            self,
-            positive=(
-                "comparisons",
-                "rounds",
-                "fragment_length",
-                "ensemble",
-                "oversample",
-                "epochs",
-                "batch_size",
-                "learning_rate",
-            ),
-            unit=("initial_fraction",),
+            self, positive=("comparisons", "rounds", "oversample"), unit=("initial_fraction",)
         )
         if not 0 <= self.noise < 0.5:
             raise UserError(f"{name}.noise must be in [0, 0.5): the chance of a wrong answer")
-        if self.reads not in INPUTS:
-            raise UserError(f"{name}.reads: {self.reads!r} is not one of {', '.join(INPUTS)}")
-        learners = registry.names("learner")
-        if self.learner != "auto" and self.learner not in learners:
-            raise UserError(
-                f"{name}.learner: {self.learner!r} is not auto or one of {', '.join(learners)}"
-            )
         if self.comparisons < self.rounds:
             raise UserError(
                 f"{name}: {self.comparisons} comparisons cannot be spread over {self.rounds} "

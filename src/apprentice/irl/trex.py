@@ -32,11 +32,15 @@ from apprentice.data.types import Trajectory
 from apprentice.envs import make_vec
 from apprentice.errors import UserError
 from apprentice.il.bc import BC, BCConfig, check_bc
-from apprentice.irl.on_reward import build_learner, default_steps, train_on_reward
-from apprentice.nn.networks import check_network_fields
+from apprentice.irl.on_reward import (
+    RewardFitConfig,
+    build_learner,
+    default_steps,
+    fit_on_task,
+    train_on_reward,
+)
 from apprentice.nn.policy import NoisyPolicy, Policy
 from apprentice.registry import Example, Kind, Task, Trained, register
-from apprentice.rewards.discriminator import INPUTS
 from apprentice.rewards.preference import (
     EnsembleReward,
     Fragments,
@@ -50,8 +54,12 @@ RANKINGS = ("return", "order", "given")
 
 
 @dataclass(frozen=True, kw_only=True)
-class TREXConfig:
-    """T-REX settings; the RL learner's own are its config (``learner.*``)."""
+class TREXConfig(RewardFitConfig):
+    """T-REX settings.
+
+    The reward's are :class:`~apprentice.irl.on_reward.RewardFitConfig`'s; the RL learner's own
+    are its config (``learner.*``).
+    """
 
     algo: ClassVar[str] = "trex"
     kind: ClassVar[Kind] = "reward"
@@ -64,55 +72,24 @@ class TREXConfig:
     """With ``ranking = given``: one number per episode, higher is better."""
 
     pairs: int = 2000
-    """Pairs of fragments from episodes of different rank the reward is fitted to."""
-
-    fragment_length: int = 50
-    """Steps per fragment."""
-
-    ensemble: int = 3
-    """Rewards fitted side by side (each on its own draw of pairs); the learner's is their mean."""
-
-    epochs: int = 3
-    """Passes over the pairs."""
-
-    batch_size: int = 32
-    """Pairs per Adam step."""
-
-    learning_rate: float = 1e-3
-    """Adam step size."""
+    """Pairs of fragments from episodes of different rank each reward network is fitted to
+    (its own draw)."""
 
     reads: str = "state"
     """What the reward reads: state (T-REX's), state-action or transition."""
 
-    hidden_sizes: tuple[int, ...] = (64, 64)
-    """Hidden widths of each reward network's MLP."""
-
-    activation: str = "tanh"
-    """Their activation."""
-
-    learner: str = "auto"
-    """The RL learner trained on the reward; auto: SAC for bounded continuous actions, else PPO."""
-
     def __post_init__(self) -> None:
+        super().__post_init__()
+        check_fields(self, positive=("pairs",))
+        self.check_ranking()
+
+    def check_ranking(self) -> None:
+        """The ranking and its ranks agree."""
         name = type(self).__name__
-        check_network_fields(self)
-        check_fields(
-            self,
-            positive=(
-                "pairs",
-                "fragment_length",
-                "ensemble",
-                "epochs",
-                "batch_size",
-                "learning_rate",
-            ),
-        )
         if self.ranking not in RANKINGS:
             raise UserError(f"{name}.ranking: {self.ranking!r} is not one of {', '.join(RANKINGS)}")
         if (self.ranking == "given") != bool(self.ranks):
             raise UserError(f"{name}: ranks are the ranking = given one; give both or neither")
-        if self.reads not in INPUTS:
-            raise UserError(f"{name}.reads: {self.reads!r} is not one of {', '.join(INPUTS)}")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -133,27 +110,14 @@ class DREXConfig(TREXConfig):
     bc: BCConfig = field(default_factory=BCConfig)
     """The behaviour cloning of the demonstrations that is played noisily."""
 
-    def __post_init__(self) -> None:
+    def check_ranking(self) -> None:
+        """Noise, and nothing else, ranks D-REX's episodes."""
         name = type(self).__name__
         if self.ranking != "noise" or self.ranks:
             raise UserError(f"{name}: D-REX ranks by noise; it takes no ranking or ranks")
-        check_network_fields(self)
-        check_fields(
-            self,
-            positive=(
-                "pairs",
-                "fragment_length",
-                "ensemble",
-                "epochs",
-                "batch_size",
-                "learning_rate",
-                "episodes_per_noise",
-            ),
-        )
+        check_fields(self, positive=("episodes_per_noise",))
         if not self.noise or not all(0.0 <= e <= 1.0 for e in self.noise):
             raise UserError(f"{name}.noise: epsilons in [0, 1], at least one")
-        if self.reads not in INPUTS:
-            raise UserError(f"{name}.reads: {self.reads!r} is not one of {', '.join(INPUTS)}")
 
 
 def episode_ranks(config: TREXConfig, demos: Dataset) -> np.ndarray:
@@ -406,24 +370,7 @@ drex = trex
 
 def _train(config: TREXConfig, task: Task) -> Trained:
     """The run contract's ``make(config, task)``."""
-    demos = task.demonstrations()
-    meta = demos.metadata
-    learner = task.learner or build_learner(
-        config, task.seed, meta.observation_space, meta.action_space
-    )
-    log_dir = None if task.log is None or task.log.log_dir is None else str(task.log.log_dir)
-    result = trex(
-        task.env_id,
-        demos,
-        task.steps or default_steps(task.env_id, learner),
-        config,
-        learner=learner,
-        env_kwargs=task.env_kwargs,
-        seed=task.seed,
-        callback=task.callback,
-        log_dir=log_dir,
-        progress=task.progress,
-    )
+    result, learner = fit_on_task(trex, config, task)
     return Trained(
         policy=result.policy,
         reward=result.reward,
