@@ -140,9 +140,23 @@ def _train(config: DensityConfig, task: Task) -> Trained:
     )
 
 
+def _check(config: DensityConfig, env_id: str, demos: Any, env_kwargs: Mapping[str, Any]) -> None:
+    """The demonstrations' spaces are ones the density reads (vectors and discrete actions)."""
+    meta, first = demos.metadata, demos.trajectories[0]
+    encode(
+        meta.observation_space,
+        meta.action_space,
+        config.reads,
+        first.obs[:1],
+        first.actions[:1],
+        first.obs[1:2],
+    )
+
+
 register(
     DensityConfig,
     make=_train,
+    check=_check,
     summary="Density reward (imitation's density baseline): the demonstrations' Gaussian kernel "
     "density of (s, a) as the reward of an RL learner (PPO, or SAC for continuous actions); "
     "the reward lands in OUT/reward.",
