@@ -138,7 +138,8 @@ def test_the_cli_takes_no_demonstrations_and_refuses_a_fragment_longer_than_the_
     with_demos = run_cli(
         "train", "preferences", "CartPole-v1", "--demos", "d", "--out", "r", cwd=tmp_path
     )
-    assert "No such option: --demos" in assert_user_error(with_demos)
+    assert "learns from comparisons of its own learner's behaviour" in assert_user_error(with_demos)
+    assert "--demos" not in run_cli("train", "preferences", "--help", cwd=tmp_path).stdout
     too_long = run_cli(
         "train",
         "preferences",

@@ -81,19 +81,17 @@ def _parameters(algorithm: Algorithm) -> list[inspect.Parameter]:
             ],
             None,
         ),
-        *(
-            [
-                _option(
-                    "demos",
-                    Annotated[
-                        str | None,
-                        typer.Option(help="Dataset folder or Minari id of the demonstrations."),
-                    ],
-                    None,
-                )
-            ]
-            if algorithm.takes_demos
-            else []
+        _option(
+            "demos",
+            Annotated[
+                str | None,
+                # hidden where the algorithm takes none: given anyway, the run refuses it with why
+                typer.Option(
+                    help="Dataset folder or Minari id of the demonstrations.",
+                    hidden=not algorithm.takes_demos,
+                ),
+            ],
+            None,
         ),
         _option("set_", Overrides, None),
         _option("env_set", EnvOptions, None),
