@@ -19,14 +19,13 @@ from apprentice.experts import resolve_expert
 from apprentice.irl.trex import (
     DREXConfig,
     TREXConfig,
-    _returns,
     episode_ranks,
     noise_rollouts,
     ranked_pairs,
     trex,
 )
 from apprentice.nn.policy import NoisyPolicy
-from apprentice.rewards.preference import RewardEnsemble, preference_loss
+from apprentice.rewards.preference import RewardEnsemble, network_returns, preference_loss
 
 CARTPOLE = References(22.0, 500.0)
 
@@ -113,7 +112,7 @@ def test_the_ranking_loss_of_a_constant_reward_matches_the_hand_computed_one() -
         [worse, better], np.array([0.0, 1.0]), 1, 5, np.random.default_rng(3)
     )
     start = int(a.obs[0, 0, 0])
-    ra, rb = _returns(member, a), _returns(member, b)
+    ra, rb = network_returns(member, a), network_returns(member, b)
     real_better, real_worse = 5, 3 - start
     returns = {True: 0.5 * real_better, False: 0.5 * real_worse}
     assert float(ra[0]) == returns[labels[0] == 1.0] and float(rb[0]) == returns[labels[0] == 0.0]

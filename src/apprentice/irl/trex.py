@@ -45,6 +45,8 @@ from apprentice.rewards.preference import (
     EnsembleReward,
     Fragments,
     RewardEnsemble,
+    fragment,
+    network_returns,
     preference_loss,
     starts,
 )
@@ -147,26 +149,6 @@ def episode_ranks(config: TREXConfig, demos: Dataset) -> np.ndarray:
     return ranks
 
 
-def _fragment(traj: Trajectory, start: int, length: int) -> Fragments:
-    """The fragment of ``length`` steps from step ``start`` (padded past a terminal state)."""
-    n = len(traj.actions)
-    end = min(start + length, n)
-    k = end - start
-    pad = length - k
-
-    def padded(x: np.ndarray) -> np.ndarray:
-        return np.concatenate([x, np.repeat(x[-1:], pad, axis=0)])[None] if pad else x[None]
-
-    returns = np.array([np.nan if traj.rewards is None else float(np.sum(traj.rewards[start:end]))])
-    return Fragments(
-        padded(traj.obs[start:end]),
-        padded(traj.actions[start:end]),
-        padded(traj.obs[start + 1 : end + 1]),
-        (np.arange(length) < k)[None],
-        returns,
-    )
-
-
 def ranked_pairs(
     trajectories: Sequence[Trajectory],
     ranks: np.ndarray,
@@ -197,7 +179,7 @@ def ranked_pairs(
     for p, flip in zip(rng.integers(0, len(ranked), size=n), rng.random(n) < 0.5, strict=True):
         worse, better = (trajectories[k] for k in ranked[int(p)])
         step = int(rng.integers(0, min(starts(worse, length), starts(better, length))))
-        frag_w, frag_b = _fragment(worse, step, length), _fragment(better, step, length)
+        frag_w, frag_b = fragment(worse, step, length), fragment(better, step, length)
         a.append(frag_b if flip else frag_w)
         b.append(frag_w if flip else frag_b)
         labels[len(a) - 1] = 1.0 if flip else 0.0
@@ -242,8 +224,8 @@ def fit_ranking(
             order = torch.randperm(len(y), generator=generator).numpy()
             for start in range(0, len(y), config.batch_size):
                 idx = order[start : start + config.batch_size]
-                ra = _returns(member, a.take(idx))
-                rb = _returns(member, b.take(idx))
+                ra = network_returns(member, a.take(idx))
+                rb = network_returns(member, b.take(idx))
                 loss = preference_loss(ra, rb, y[idx])
                 optimizer.zero_grad(set_to_none=True)
                 loss.backward()  # type: ignore[no-untyped-call]
@@ -255,17 +237,6 @@ def fit_ranking(
         p = ensemble.preference_probabilities(held_a, held_b).mean(0).numpy()
         ensemble.rescale(Fragments.concat([held_a, held_b]))
     return ensemble, float(((p > 0.5) == (held > 0.5)).mean())
-
-
-def _returns(member: Any, fragments: Fragments) -> torch.Tensor:
-    n, length = fragments.mask.shape
-    r = member(
-        fragments.obs.reshape(n * length, *fragments.obs.shape[2:]),
-        fragments.actions.reshape(n * length, *fragments.actions.shape[2:]),
-        fragments.next_obs.reshape(n * length, *fragments.next_obs.shape[2:]),
-    ).reshape(n, length)
-    out: torch.Tensor = (r * torch.from_numpy(fragments.mask).to(r.dtype)).sum(-1)
-    return out
 
 
 def noise_rollouts(

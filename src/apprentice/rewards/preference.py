@@ -23,6 +23,7 @@ by :func:`~apprentice.rewards.learned.load_reward`.
 from __future__ import annotations
 
 import copy
+import dataclasses
 import os
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -83,22 +84,56 @@ class Fragments:
     @staticmethod
     def concat(parts: Sequence[Fragments]) -> Fragments:
         """The fragments of ``parts``, in order."""
-        return Fragments(
-            *(np.concatenate([getattr(p, name) for p in parts]) for name in Fragments._fields())
-        )
+        return Fragments(*(np.concatenate([getattr(p, f) for p in parts]) for f in _FIELDS))
 
-    @staticmethod
-    def _fields() -> tuple[str, ...]:
-        return ("obs", "actions", "next_obs", "mask", "returns")
+    def steps(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(obs, actions, next_obs)`` of every step of every fragment, flattened in order."""
+        n, length = self.mask.shape
+        return tuple(  # type: ignore[return-value]
+            x.reshape(n * length, *x.shape[2:]) for x in (self.obs, self.actions, self.next_obs)
+        )
 
     def arrays(self, prefix: str) -> dict[str, np.ndarray]:
         """The fields as named arrays (for a checkpoint)."""
-        return {f"{prefix}{name}": getattr(self, name) for name in self._fields()}
+        return {f"{prefix}{name}": getattr(self, name) for name in _FIELDS}
 
     @staticmethod
     def from_arrays(arrays: dict[str, np.ndarray], prefix: str) -> Fragments:
         """The fragments :meth:`arrays` wrote."""
-        return Fragments(*(arrays[f"{prefix}{name}"] for name in Fragments._fields()))
+        return Fragments(*(arrays[f"{prefix}{name}"] for name in _FIELDS))
+
+
+_FIELDS = tuple(f.name for f in dataclasses.fields(Fragments))
+
+
+def fragment(trajectory: Trajectory, start: int, length: int) -> Fragments:
+    """The one fragment of ``length`` steps from step ``start`` of ``trajectory``.
+
+    Past the episode's end the padding repeats the last real step's inputs; the mask keeps them
+    out of returns.
+    """
+    end = min(start + length, len(trajectory.actions))
+    pad = length - (end - start)
+
+    def padded(x: np.ndarray) -> np.ndarray:
+        return np.concatenate([x, np.repeat(x[-1:], pad, axis=0)])[None] if pad else x[None]
+
+    rewards = trajectory.rewards
+    total = np.nan if rewards is None else float(np.sum(rewards[start:end], dtype=np.float64))
+    return Fragments(
+        padded(trajectory.obs[start:end]),
+        padded(trajectory.actions[start:end]),
+        padded(trajectory.obs[start + 1 : end + 1]),
+        (np.arange(length) < end - start)[None],
+        np.array([total]),
+    )
+
+
+def network_returns(network: Any, fragments: Fragments) -> torch.Tensor:
+    """One reward network's return of each fragment (its real steps), shape ``(n,)``."""
+    r = network(*fragments.steps()).reshape(fragments.mask.shape)
+    out: torch.Tensor = (r * torch.from_numpy(fragments.mask).to(r.dtype)).sum(-1)
+    return out
 
 
 def starts(trajectory: Trajectory, length: int) -> int:
@@ -127,29 +162,12 @@ def sample_fragments(
     bounds = np.cumsum(counts)
     episode = np.searchsorted(bounds, picks, side="right")
     offset = picks - (bounds[episode] - counts[episode])
-    first = trajectories[0]
-    obs = np.zeros((n, length, *first.obs.shape[1:]), dtype=first.obs.dtype)
-    next_obs = np.zeros_like(obs)
-    actions = np.zeros((n, length, *first.actions.shape[1:]), dtype=first.actions.dtype)
-    mask = np.zeros((n, length), dtype=bool)
-    returns = np.full(n, np.nan)
-    for i, (e, s) in enumerate(zip(episode, offset, strict=True)):
-        traj = trajectories[int(e)]
-        end = min(int(s) + length, len(traj.actions))
-        k = end - int(s)
-        obs[i, :k] = traj.obs[s:end]
-        next_obs[i, :k] = traj.obs[s + 1 : end + 1]
-        actions[i, :k] = traj.actions[s:end]
-        # the padding repeats the last real step's inputs; the mask keeps them out of returns
-        obs[i, k:], next_obs[i, k:], actions[i, k:] = (
-            obs[i, k - 1],
-            next_obs[i, k - 1],
-            actions[i, k - 1],
-        )
-        mask[i, :k] = True
-        if traj.rewards is not None:
-            returns[i] = float(np.sum(traj.rewards[s:end], dtype=np.float64))
-    return Fragments(obs, actions, next_obs, mask, returns)
+    return Fragments.concat(
+        [
+            fragment(trajectories[int(e)], int(s), length)
+            for e, s in zip(episode, offset, strict=True)
+        ]
+    )
 
 
 class RewardEnsemble(nn.Module):
@@ -218,13 +236,7 @@ class RewardEnsemble(nn.Module):
 
     def fragment_returns(self, fragments: Fragments) -> torch.Tensor:
         """Each member's return of each fragment (its real steps), shape ``(members, n)``."""
-        n, length = fragments.mask.shape
-        flat = (
-            fragments.obs.reshape(n * length, *fragments.obs.shape[2:]),
-            fragments.actions.reshape(n * length, *fragments.actions.shape[2:]),
-            fragments.next_obs.reshape(n * length, *fragments.next_obs.shape[2:]),
-        )
-        r = self(*flat).reshape(len(self.members), n, length)
+        r = self(*fragments.steps()).reshape(len(self.members), *fragments.mask.shape)
         mask = torch.from_numpy(fragments.mask).to(r.dtype)
         returns: torch.Tensor = (r * mask).sum(-1)
         return returns
@@ -243,12 +255,7 @@ class RewardEnsemble(nn.Module):
         rewards are standardised.
         """
         with torch.no_grad():
-            n, length = fragments.mask.shape
-            r = self(
-                fragments.obs.reshape(n * length, *fragments.obs.shape[2:]),
-                fragments.actions.reshape(n * length, *fragments.actions.shape[2:]),
-                fragments.next_obs.reshape(n * length, *fragments.next_obs.shape[2:]),
-            ).mean(0)
+            r = self(*fragments.steps()).mean(0)
             real = r[torch.from_numpy(fragments.mask.reshape(-1))].double()
             ended = not bool(fragments.mask.all())
             offset = 0.0 if ended else float(real.mean())
